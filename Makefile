@@ -1,0 +1,26 @@
+# walk2roll: the two Quick-start commands and the builds that are tests.
+# Everything runs inside .venv, created on first use.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+
+.PHONY: demo test codegen avr bench clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $(STAMP)
+
+codegen: $(STAMP)
+	$(BIN)/w2r-codegen gait.yaml
+
+demo: $(STAMP)
+	$(BIN)/w2r-codegen gait.yaml
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+clean:
+	rm -rf $(VENV) build

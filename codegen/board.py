@@ -1,0 +1,37 @@
+"""Facts about the boards a spec may name (design.md, Board facts)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Board:
+    name: str
+    digital_pins: frozenset
+    pwm_pins: frozenset
+    reserved: dict          # pin -> what uses it (never free for wiring)
+    imu_cs_pin: int
+    imu_int_pin: int
+
+
+UNO_WIFI_REV2 = Board(
+    name="uno_wifi_rev2",
+    digital_pins=frozenset(range(0, 22)),
+    # analogWrite gives ~977 Hz PWM on these; pin 11 has none on this board
+    pwm_pins=frozenset({3, 5, 6, 9, 10}),
+    reserved={0: "Serial RX", 1: "Serial TX"},
+    imu_cs_pin=30,
+    imu_int_pin=31,
+)
+
+BOARDS = {b.name: b for b in (UNO_WIFI_REV2,)}
+
+# LSM6DS3 output data rates (Hz) and their CTRL1_XL / CTRL2_G ODR codes.
+ODR_CODES = {12.5: 1, 26: 2, 52: 3, 104: 4, 208: 5, 416: 6, 833: 7, 1660: 8}
+# Accelerometer full scale (g) -> (CTRL1_XL low nibble, mg per LSB), datasheet
+# (FS_XL in bits 3:2: 00 = 2 g, 01 = 16 g, 10 = 4 g, 11 = 8 g).
+ACCEL_FS = {2: (0x0, 0.061), 4: (0x8, 0.122), 8: (0xC, 0.244), 16: (0x4, 0.488)}
+# Gyroscope full scale (dps) -> (CTRL2_G low nibble, mdps per LSB), datasheet
+# (FS_G in bits 3:2; 125 dps is selected by FS_125, bit 1, instead).
+GYRO_FS = {125: (0x2, 4.375), 250: (0x0, 8.75), 500: (0x4, 17.5), 1000: (0x8, 35.0), 2000: (0xC, 70.0)}
+WHO_AM_I = {"lsm6ds3": 0x69, "lsm6ds3trc": 0x6A}

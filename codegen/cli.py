@@ -1,0 +1,124 @@
+"""w2r-codegen: validate a gait spec and render the firmware tables.
+
+Exit codes: 0 ok, 1 --check found stale files, 2 the spec (or a path) is bad.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+
+from . import check_spec
+from .render import OUTPUTS, render_all, render_diagram
+
+DEFAULT_OUT = os.path.join("firmware", "src", "generated")
+
+
+def _default_out(spec_path: str) -> str:
+    # Generated files live beside the firmware of the repository that holds
+    # the spec, wherever the command is run from.
+    return os.path.join(os.path.dirname(os.path.abspath(spec_path)), DEFAULT_OUT)
+
+
+def _write_if_changed(path: str, text: str) -> bool:
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            if fh.read() == text:
+                return False
+    except FileNotFoundError:
+        pass
+    # write-then-rename: an interrupted run never leaves half a header
+    d = os.path.dirname(path)
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=".w2r-", suffix=".tmp")
+    with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+    return True
+
+
+def _summary(model, ctx, roundings, written, out_dir) -> str:
+    tel = next(m for m in ctx["messages"] if m["name"] == "telemetry")
+    frame = tel["size"] + 6
+    bps = frame * ctx["telemetry_hz"]
+    cap = ctx["baud"] / 10
+    n_tr = len(ctx["transitions"])
+    lines = [
+        f"spec {model.path}: hash 0x{ctx['spec_hash_hex']}",
+        f"  states: {len(model.states)} ({', '.join(f'{m}: ' + ' '.join(s.name for s in model.states if s.mode == m) for m in model.mode_names)}); "
+        f"transitions: {n_tr}; counters: {', '.join(model.counters) or 'none'}",
+        f"  rates: inner {ctx['inner_hz']} Hz ({ctx['inner_period_us']} us), outer = IMU {ctx['outer_hz']:g} Hz "
+        f"({ctx['outer_period_us']} us), telemetry {ctx['telemetry_hz']:g} Hz",
+        "  encoder: " + ", ".join(f"{l['name']} {l['counts_per_deg']:.3f} counts/deg" for l in ctx["legs"]),
+        f"  telemetry: {frame}-byte frames, {bps:.0f} B/s of {cap:.0f} B/s at {ctx['baud']} baud ({bps / cap * 100:.0f} %)",
+    ]
+    if roundings:
+        lines.append(f"  rounding ({len(roundings)}):")
+        lines += [f"    {r}" for r in roundings]
+    lines.append(f"  {len(written)} of {len(OUTPUTS)} files written to {out_dir}" +
+                 (": " + ", ".join(written) if written else " (all up to date)"))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="w2r-codegen", description="Validate a walk2roll gait spec and generate the firmware tables and protocol.")
+    ap.add_argument("spec", help="the gait spec (YAML), e.g. gait.yaml")
+    ap.add_argument("-o", "--out", help=f"output folder (default: {DEFAULT_OUT} beside the spec)")
+    ap.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated file is stale or missing")
+    ap.add_argument("--diagram", metavar="FILE.mmd", help="also write a Mermaid state diagram")
+    ap.add_argument("-q", "--quiet", action="store_true", help="print only problems")
+    args = ap.parse_args(argv)
+
+    if not os.path.isfile(args.spec):
+        print(f"w2r-codegen: {args.spec}: no such spec file", file=sys.stderr)
+        return 2
+    model, diag = check_spec(args.spec)
+    if diag.items:
+        print(diag.render(), file=sys.stderr)
+    if model is None:
+        n = len(diag.errors)
+        print(f"w2r-codegen: {n} error{'s' if n != 1 else ''} in {args.spec}; nothing written", file=sys.stderr)
+        return 2
+    files, roundings, ctx = render_all(model, os.path.basename(args.spec))
+    out_dir = args.out or _default_out(args.spec)
+
+    if args.check:
+        stale = []
+        for name, text in files.items():
+            path = os.path.join(out_dir, name)
+            try:
+                with open(path, encoding="utf-8", newline="") as fh:
+                    if fh.read() != text:
+                        stale.append(f"{path} (stale)")
+            except FileNotFoundError:
+                stale.append(f"{path} (missing)")
+        if stale:
+            print("w2r-codegen: generated files are out of date; run `w2r-codegen " + args.spec + "`:", file=sys.stderr)
+            for s in stale:
+                print(f"  {s}", file=sys.stderr)
+            return 1
+        if not args.quiet:
+            print(f"w2r-codegen: {len(files)} generated files in {out_dir} match {args.spec} (hash 0x{ctx['spec_hash_hex']})")
+        return 0
+
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        print(f"w2r-codegen: {out_dir}: exists and is not a folder", file=sys.stderr)
+        return 2
+    diagram = render_diagram(ctx) if args.diagram else None
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+        written = [name for name, text in files.items() if _write_if_changed(os.path.join(out_dir, name), text)]
+        if diagram is not None:
+            _write_if_changed(os.path.abspath(args.diagram), diagram)
+    except OSError as exc:
+        print(f"w2r-codegen: cannot write {exc.filename or out_dir}: {exc.strerror}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        print(_summary(model, ctx, roundings, written, out_dir))
+        if diagram is not None:
+            print(f"  diagram: {args.diagram}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

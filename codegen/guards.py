@@ -1,0 +1,412 @@
+"""Guard expressions: a restricted parser, a type checker and two back ends.
+
+Guards are written in physical units ("theta_G < -30 and t_state > 0.5").
+They are compiled to integer comparisons in the firmware's native units
+(centidegrees, centidegrees per second, milliseconds) so that the C++ and the
+Python reference interpreter evaluate exactly the same arithmetic: there is
+no floating point left in a guard, hence nothing for the two to disagree on.
+No eval(): the grammar is
+
+    expr    := or
+    or      := and ('or' and)*
+    and     := not ('and' not)*
+    not     := 'not' not | cmp
+    cmp     := operand (('<'|'<='|'>'|'>='|'=='|'!=') operand)?
+    operand := NUMBER | '-' NUMBER | NAME | 'abs' '(' NAME ')' | '(' expr ')' | 'true' | 'false'
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Optional
+
+from .schema import near
+
+
+@dataclass(frozen=True)
+class Signal:
+    name: str
+    kind: str          # "num", "bool", "mode"
+    unit: str = ""     # physical unit, for messages
+    scale: int = 1     # native integer = round(physical * scale)
+    lo: float = -math.inf  # physical range the sensor can report
+    hi: float = math.inf
+    cxx: str = ""      # C++ expression over `s` (a const Signals&)
+    doc: str = ""
+
+
+class GuardError(Exception):
+    def __init__(self, offset: int, message: str):
+        super().__init__(message)
+        self.offset = offset
+        self.message = message
+
+
+# --- AST -------------------------------------------------------------------
+@dataclass(frozen=True)
+class Num:
+    value: float
+    offset: int
+
+
+@dataclass(frozen=True)
+class Name:
+    name: str
+    offset: int
+
+
+@dataclass(frozen=True)
+class Abs:
+    arg: Name
+    offset: int
+
+
+@dataclass(frozen=True)
+class Const:
+    value: bool
+    offset: int
+
+
+@dataclass(frozen=True)
+class Cmp:
+    op: str
+    left: object
+    right: object
+    offset: int
+
+
+@dataclass(frozen=True)
+class BoolOp:
+    op: str            # "and" / "or"
+    args: tuple
+    offset: int
+
+
+@dataclass(frozen=True)
+class Not:
+    arg: object
+    offset: int
+
+
+_TOKEN = re.compile(r"\s*(?:(?P<num>\d+(?:\.\d*)?|\.\d+)|(?P<name>[A-Za-z_][A-Za-z_0-9]*)|(?P<op><=|>=|==|!=|<|>|\(|\)|-))")
+
+
+def tokenize(text: str):
+    pos, out = 0, []
+    while pos < len(text):
+        if text[pos:].strip() == "":
+            break
+        m = _TOKEN.match(text, pos)
+        if not m:
+            bad = len(text) - len(text[pos:].lstrip())
+            raise GuardError(bad, f"unexpected character '{text[bad]}' in guard")
+        kind = m.lastgroup
+        start = m.start(kind)
+        out.append((kind, m.group(kind), start))
+        pos = m.end()
+    out.append(("end", "", len(text)))
+    return out
+
+
+class _Parser:
+    def __init__(self, text: str):
+        self.toks = tokenize(text)
+        self.i = 0
+
+    def peek(self):
+        return self.toks[self.i]
+
+    def take(self):
+        t = self.toks[self.i]
+        self.i += 1
+        return t
+
+    def expect(self, value: str):
+        t = self.take()
+        if t[1] != value:
+            raise GuardError(t[2], f"expected '{value}' but found {t[1]!r}" if t[0] != "end"
+                             else f"expected '{value}' but the guard ended")
+        return t
+
+    def parse(self):
+        node = self.or_()
+        t = self.peek()
+        if t[0] != "end":
+            raise GuardError(t[2], f"unexpected {t[1]!r} after a complete expression")
+        return node
+
+    def or_(self):
+        first = self.and_()
+        args = [first]
+        while self.peek()[0] == "name" and self.peek()[1] == "or":
+            self.take()
+            args.append(self.and_())
+        return first if len(args) == 1 else BoolOp("or", tuple(args), _off(first))
+
+    def and_(self):
+        first = self.not_()
+        args = [first]
+        while self.peek()[0] == "name" and self.peek()[1] == "and":
+            self.take()
+            args.append(self.not_())
+        return first if len(args) == 1 else BoolOp("and", tuple(args), _off(first))
+
+    def not_(self):
+        t = self.peek()
+        if t[0] == "name" and t[1] == "not":
+            self.take()
+            return Not(self.not_(), t[2])
+        return self.cmp()
+
+    def cmp(self):
+        left = self.operand()
+        t = self.peek()
+        if t[0] == "op" and t[1] in ("<", "<=", ">", ">=", "==", "!="):
+            self.take()
+            right = self.operand()
+            return Cmp(t[1], left, right, t[2])
+        return left
+
+    def operand(self):
+        t = self.take()
+        kind, val, off = t
+        if kind == "num":
+            return Num(float(val), off)
+        if kind == "op" and val == "-":
+            n = self.take()
+            if n[0] != "num":
+                raise GuardError(n[2], "'-' must be followed by a number")
+            return Num(-float(n[1]), off)
+        if kind == "op" and val == "(":
+            inner = self.or_()
+            self.expect(")")
+            return inner
+        if kind == "name":
+            if val in ("and", "or", "not"):
+                raise GuardError(off, f"'{val}' needs an expression before it")
+            if val in ("true", "false"):
+                return Const(val == "true", off)
+            if val == "abs":
+                self.expect("(")
+                n = self.take()
+                if n[0] != "name":
+                    raise GuardError(n[2], "abs() takes a signal name")
+                self.expect(")")
+                return Abs(Name(n[1], n[2]), off)
+            return Name(val, off)
+        if kind == "end":
+            raise GuardError(off, "the guard ended where a value was expected")
+        raise GuardError(off, f"unexpected {val!r} where a value was expected")
+
+
+def _off(node) -> int:
+    return node.offset
+
+
+def parse(text: str):
+    return _Parser(text).parse()
+
+
+# --- type checking and lowering to native integers ---------------------------
+@dataclass(frozen=True)
+class Compiled:
+    """A type-checked guard with every literal already in native units."""
+    tree: object
+    roundings: tuple   # (physical, native, unit) where rounding happened
+    cxx: str
+    signals_used: frozenset
+
+
+class Checker:
+    def __init__(self, signals: dict, modes: list):
+        self.signals = signals
+        self.modes = modes
+        self.roundings: list = []
+        self.used: set = set()
+
+    def sig(self, name: Name) -> Signal:
+        s = self.signals.get(name.name)
+        if s is None:
+            if name.name in self.modes:
+                raise GuardError(name.offset, f"mode name '{name.name}' can only be compared with 'mode' (mode == {name.name})")
+            raise GuardError(name.offset, f"unknown signal '{name.name}'{near(name.name, list(self.signals) + ['abs'])}")
+        self.used.add(s.name)
+        return s
+
+    def kind_of(self, node) -> str:
+        if isinstance(node, Num):
+            return "lit"
+        if isinstance(node, Const):
+            return "bool"
+        if isinstance(node, Abs):
+            s = self.sig(node.arg)
+            if s.kind != "num":
+                raise GuardError(node.offset, f"abs() needs a numeric signal; '{s.name}' is {s.kind}")
+            return "num"
+        if isinstance(node, Name):
+            if node.name in self.modes and node.name not in self.signals:
+                return "modelit"
+            return self.sig(node).kind
+        if isinstance(node, (Cmp, BoolOp, Not)):
+            return "bool"
+        raise AssertionError(node)
+
+    def lower(self, node):
+        """Return (lowered tree, C++ text), checking types on the way."""
+        if isinstance(node, Const):
+            return node, "true" if node.value else "false"
+        if isinstance(node, Name):
+            s = self.sig(node)
+            if s.kind != "bool":
+                raise GuardError(node.offset, f"'{s.name}' is a {s.kind} signal ({s.unit}); compare it with a value")
+            return node, s.cxx
+        if isinstance(node, Not):
+            if self.kind_of(node.arg) != "bool":
+                raise GuardError(node.offset, "'not' needs a condition, not a value")
+            arg, cx = self.lower(node.arg)
+            return Not(arg, node.offset), f"!({cx})"
+        if isinstance(node, BoolOp):
+            parts, texts = [], []
+            for a in node.args:
+                if self.kind_of(a) != "bool":
+                    raise GuardError(_off(a), f"'{node.op}' joins conditions; this is a value")
+                la, ca = self.lower(a)
+                parts.append(la)
+                texts.append(f"({ca})")
+            return BoolOp(node.op, tuple(parts), node.offset), (" && " if node.op == "and" else " || ").join(texts)
+        if isinstance(node, Cmp):
+            return self.lower_cmp(node)
+        if isinstance(node, (Num, Abs)):
+            raise GuardError(node.offset, "a guard must be a condition (a comparison), not a bare value")
+        raise AssertionError(node)
+
+    def operand_cxx(self, node) -> str:
+        if isinstance(node, Abs):
+            return f"abs32({self.sig(node.arg).cxx})"
+        return self.sig(node).cxx
+
+    def lower_cmp(self, node: Cmp):
+        lk, rk = self.kind_of(node.left), self.kind_of(node.right)
+        cop = node.op
+        # mode == walk
+        if "mode" in (lk, rk) or "modelit" in (lk, rk):
+            if {lk, rk} != {"mode", "modelit"}:
+                raise GuardError(node.offset, "'mode' can only be compared with a mode name (" + ", ".join(self.modes) + ")")
+            if cop not in ("==", "!="):
+                raise GuardError(node.offset, f"modes can only be compared with == or !=, not {cop}")
+            mode_node = node.left if lk == "mode" else node.right
+            lit = node.right if lk == "mode" else node.left
+            sig = self.sig(mode_node)
+            idx = self.modes.index(lit.name)
+            return Cmp(cop, mode_node, Num(idx, lit.offset), node.offset), f"{sig.cxx} {cop} {idx}"
+        if lk == "bool" or rk == "bool":
+            raise GuardError(node.offset, "conditions cannot be compared with <, >, ==; combine them with and / or / not")
+        if lk == "lit" and rk == "lit":
+            raise GuardError(node.offset, "comparing two numbers is constant; compare a signal with a value")
+        if lk == "num" and rk == "num":
+            sl = self.sig(node.left.arg if isinstance(node.left, Abs) else node.left)
+            sr = self.sig(node.right.arg if isinstance(node.right, Abs) else node.right)
+            if sl.unit != sr.unit:
+                raise GuardError(node.offset, f"cannot compare '{sl.name}' ({sl.unit}) with '{sr.name}' ({sr.unit})")
+            return node, f"{self.operand_cxx(node.left)} {cop} {self.operand_cxx(node.right)}"
+        # signal vs literal
+        sig_node, lit = (node.left, node.right) if lk == "num" else (node.right, node.left)
+        sig = self.sig(sig_node.arg if isinstance(sig_node, Abs) else sig_node)
+        native = lit.value * sig.scale
+        rounded = int(round(native))
+        if abs(native - rounded) > 1e-9:
+            self.roundings.append((lit.value, rounded, sig.unit, sig.scale))
+        nlit = Num(rounded, lit.offset)
+        lowered = Cmp(cop, sig_node, nlit, node.offset) if lk == "num" else Cmp(cop, nlit, sig_node, node.offset)
+        left = self.operand_cxx(sig_node) if lk == "num" else f"{rounded}L"
+        right = f"{rounded}L" if lk == "num" else self.operand_cxx(sig_node)
+        return lowered, f"{left} {cop} {right}"
+
+
+def compile_guard(text: str, signals: dict, modes: list) -> Compiled:
+    if not isinstance(text, str) or not text.strip():
+        raise GuardError(0, "a guard must be a non-empty expression string")
+    tree = parse(text)
+    chk = Checker(signals, modes)
+    if chk.kind_of(tree) != "bool":
+        raise GuardError(_off(tree), "a guard must be a condition (a comparison), not a bare value")
+    lowered, cxx = chk.lower(tree)
+    return Compiled(lowered, tuple(chk.roundings), cxx, frozenset(chk.used))
+
+
+# --- evaluation (the reference interpreter's half) ---------------------------
+def evaluate(tree, values: dict) -> bool:
+    """Evaluate a lowered guard over native integer signal values."""
+    if isinstance(tree, Const):
+        return tree.value
+    if isinstance(tree, Name):
+        return bool(values[tree.name])
+    if isinstance(tree, Not):
+        return not evaluate(tree.arg, values)
+    if isinstance(tree, BoolOp):
+        if tree.op == "and":
+            return all(evaluate(a, values) for a in tree.args)
+        return any(evaluate(a, values) for a in tree.args)
+    if isinstance(tree, Cmp):
+        a, b = _num(tree.left, values), _num(tree.right, values)
+        return {"<": a < b, "<=": a <= b, ">": a > b, ">=": a >= b, "==": a == b, "!=": a != b}[tree.op]
+    raise AssertionError(tree)
+
+
+def _num(node, values) -> int:
+    if isinstance(node, Num):
+        return int(node.value)
+    if isinstance(node, Abs):
+        return abs(int(values[node.arg.name]))
+    return int(values[node.name])
+
+
+# --- "can never hold" analysis -----------------------------------------------
+def never_holds(tree, signals: dict) -> Optional[str]:
+    """A reason the guard can never be true given sensor ranges, or None.
+
+    Decides the common cases only: an atomic comparison outside a signal's
+    range, and a conjunction whose bounds on one signal do not overlap.
+    """
+    def bounds(node):
+        # returns {signal: (lo, hi)} in native units for a comparison, or None
+        if not isinstance(node, Cmp) or node.op in ("==", "!="):
+            return None
+        if isinstance(node.left, (Name, Abs)) and isinstance(node.right, Num):
+            target, lit, op = node.left, node.right.value, node.op
+        elif isinstance(node.right, (Name, Abs)) and isinstance(node.left, Num):
+            target, lit = node.right, node.left.value
+            op = {"<": ">", "<=": ">=", ">": "<", ">=": "<="}[node.op]
+        else:
+            return None
+        name = target.arg.name if isinstance(target, Abs) else target.name
+        s = signals[name]
+        if s.kind != "num":
+            return None
+        lo, hi = s.lo * s.scale, s.hi * s.scale
+        if isinstance(target, Abs):
+            lo, hi = 0.0, max(abs(lo), abs(hi))
+        key = ("abs:" if isinstance(target, Abs) else "") + name
+        if op in ("<", "<="):
+            hi2 = lit - (1 if op == "<" else 0)
+            return {key: (lo, min(hi, hi2), s)}
+        lo2 = lit + (1 if op == ">" else 0)
+        return {key: (max(lo, lo2), hi, s)}
+
+    def describe(key, s):
+        return f"{key.replace('abs:', 'abs(') + (')' if key.startswith('abs:') else '')} ranges over [{s.lo:g}, {s.hi:g}] {s.unit}"
+
+    atoms = [tree] if isinstance(tree, Cmp) else (list(tree.args) if isinstance(tree, BoolOp) and tree.op == "and" else [])
+    merged: dict = {}
+    for a in atoms:
+        b = bounds(a)
+        if not b:
+            continue
+        for key, (lo, hi, s) in b.items():
+            plo, phi = merged.get(key, (-math.inf, math.inf, s))[:2]
+            lo, hi = max(lo, plo), min(hi, phi)
+            merged[key] = (lo, hi, s)
+            if lo > hi:
+                return f"the conditions on {key.replace('abs:', 'abs(') + (')' if key.startswith('abs:') else '')} cannot all hold ({describe(key, s)})"
+    return None

@@ -1,0 +1,124 @@
+"""The validated model: what every generator and the interpreter read."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+LEGS = ("front", "rear")   # index 0 = the paper's "+" leg, 1 = "-"
+
+
+@dataclass(frozen=True)
+class Leg:
+    name: str
+    in1_pin: int
+    in2_pin: int
+    pwm_pin: int
+    enc_a_pin: int
+    enc_b_pin: int
+    counts_per_rev: int
+    direction: int
+    range_deg: tuple
+    tolerance_deg: float
+
+    @property
+    def counts_per_deg(self) -> float:
+        return self.counts_per_rev / 360.0
+
+    def counts(self, deg: float) -> int:
+        return int(round(deg * self.counts_per_deg))
+
+
+@dataclass(frozen=True)
+class Imu:
+    chip: str
+    cs_pin: int
+    int_pin: int
+    odr_hz: float
+    accel_fs_g: int
+    gyro_fs_dps: int
+    timeout_s: float
+    forward: str
+    up: str
+    pitch: str
+    who_am_i: int
+    ctrl1_xl: int
+    ctrl2_g: int
+    accel_mg_per_lsb: float
+    gyro_mdps_per_lsb: float
+
+
+@dataclass(frozen=True)
+class Pid:
+    kp: float
+    ki: float
+    kd: float
+    output_limit: float
+    integral_limit: float
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    lo: float
+    hi: float
+    default: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class Transition:
+    target: str
+    when: str
+    compiled: object   # guards.Compiled
+    pos: tuple
+
+
+@dataclass(frozen=True)
+class State:
+    name: str
+    mode: str
+    targets: tuple     # per leg: degrees (float) or None for "hold"
+    entry: tuple       # (("inc"|"reset", counter), ...)
+    transitions: tuple
+    pos: tuple
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    baud: int
+    rate_hz: float
+
+
+@dataclass(frozen=True)
+class Model:
+    path: str
+    robot: dict
+    driver: dict
+    legs: tuple
+    imu: Imu
+    estimator: dict
+    pids: tuple
+    inner_hz: int
+    stall_s: float
+    telemetry: Telemetry
+    initial_mode: str
+    stop_state: str
+    mode_names: tuple
+    uprights: dict         # mode -> upright state
+    states: tuple
+    counters: tuple
+    params: tuple
+    geometry: Optional[object] = None
+    plant: dict = field(default_factory=dict)
+    spec_hash: int = 0
+
+    @property
+    def state_names(self) -> tuple:
+        return tuple(s.name for s in self.states)
+
+    def state(self, name: str) -> State:
+        return self.states[self.state_names.index(name)]
+
+    @property
+    def initial_state(self) -> str:
+        return self.uprights[self.initial_mode]

@@ -1,0 +1,153 @@
+"""The one definition of the wire protocol (docs/protocol.md explains it).
+
+Frame: SYNC, LEN, TYPE, SEQ, PAYLOAD[LEN], CRC16 (little endian), where the
+CRC-16/CCITT-FALSE covers LEN..PAYLOAD. Payload layouts are listed here once
+and rendered into the firmware's C++ encoder/decoder and the Python table the
+host decodes with; parts of the telemetry depend on the spec (its counters).
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+PROTOCOL_VERSION = 1
+SYNC = 0xA5
+HEADER_BYTES = 4        # SYNC LEN TYPE SEQ
+CRC_BYTES = 2
+TX_RING_BYTES = 63      # megaAVR Serial transmit ring: a frame must fit whole
+FIRMWARE_VERSION = (0, 1)
+
+CTYPES = {"u8": ("uint8_t", "B", 1), "i8": ("int8_t", "b", 1), "u16": ("uint16_t", "H", 2),
+          "i16": ("int16_t", "h", 2), "u32": ("uint32_t", "I", 4), "i32": ("int32_t", "i", 4),
+          "f32": ("float", "f", 4)}
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    type: str
+    scale: float = 1.0   # physical = raw * scale
+    unit: str = ""
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Message:
+    name: str
+    id: int
+    direction: str       # "device" (device -> host) or "host"
+    fields: tuple
+    doc: str = ""
+
+    @property
+    def size(self) -> int:
+        return sum(CTYPES[f.type][2] for f in self.fields)
+
+    @property
+    def struct_format(self) -> str:
+        return "<" + "".join(CTYPES[f.type][1] for f in self.fields)
+
+
+FAULTS = ("none", "imu_absent", "imu_timeout", "stall_front", "stall_rear")
+ACK_STATUS = (
+    ("ok", "accepted"),
+    ("unknown_command", "the device does not know this command"),
+    ("bad_length", "the command's payload has the wrong length"),
+    ("out_of_range", "the value is outside the parameter's allowed range"),
+    ("unknown_param", "no parameter has this id"),
+    ("bad_mode", "no mode has this id"),
+    ("fault_active", "a fault is latched; clear it first"),
+)
+
+
+def messages(counters: list) -> tuple:
+    """All message layouts; telemetry carries one i16 per spec counter."""
+    cdeg = dict(scale=0.01, unit="deg")
+    telemetry = (
+        Field("t_ms", "u32", 0.001, "s", "device time"),
+        Field("mode", "u8", doc="mode of the current state"),
+        Field("req_mode", "u8", doc="requested mode"),
+        Field("state", "u8"),
+        Field("fault", "u8"),
+        Field("t_state_ms", "u16", 0.001, "s", "time in state, saturating"),
+        Field("theta_cdeg", "i16", doc="theta_G, wrapped to (-180, 180]", **cdeg),
+        Field("turns", "i16", doc="completed revolutions; unwrapped = 360 turns + theta_G"),
+        Field("omega_ddps", "i16", 0.1, "deg/s", "body rate"),
+        Field("front_cdeg", "i16", **cdeg), Field("rear_cdeg", "i16", **cdeg),
+        Field("front_target_cdeg", "i16", **cdeg), Field("rear_target_cdeg", "i16", **cdeg),
+        Field("front_duty", "i16", 1 / 255, "", "PWM steps, sign = direction"),
+        Field("rear_duty", "i16", 1 / 255, ""),
+        Field("ax", "i16"), Field("ay", "i16"), Field("az", "i16"),
+        Field("gx", "i16"), Field("gy", "i16"), Field("gz", "i16"),
+        Field("max_loop_us", "u16", 1, "us"), Field("overruns", "u16"),
+        Field("dropped", "u16", doc="frames dropped on the device (TX ring full)"),
+        Field("rx_errors", "u16", doc="malformed or rejected commands"),
+        Field("enc_errors", "u16", doc="illegal quadrature transitions, both legs"),
+    ) + tuple(Field(f"ctr_{c}", "i16", doc=f"counter {c}") for c in counters)
+    return (
+        Message("identify", 0x01, "device", (
+            Field("fw_version", "u16"), Field("protocol_version", "u8"), Field("spec_hash", "u32"),
+            Field("telemetry_hz", "u16"), Field("inner_hz", "u16"), Field("outer_hz", "u16")),
+            "sent at boot and on request"),
+        Message("telemetry", 0x02, "device", telemetry, "sent at the telemetry rate"),
+        Message("event", 0x03, "device", (
+            Field("t_ms", "u32", 0.001, "s"), Field("from_state", "u8"), Field("to_state", "u8"),
+            Field("req_mode", "u8"), Field("theta_cdeg", "i16", **cdeg)), "one per state transition"),
+        Message("ack", 0x04, "device", (
+            Field("cmd_type", "u8"), Field("cmd_seq", "u8"), Field("status", "u8")),
+            "answer to every command"),
+        Message("param", 0x05, "device", (
+            Field("param", "u8"), Field("status", "u8"), Field("value", "f32")),
+            "answer to get_param / set_param: the value now in force"),
+        Message("set_mode", 0x81, "host", (Field("mode", "u8"),)),
+        Message("set_param", 0x82, "host", (Field("param", "u8"), Field("value", "f32"))),
+        Message("get_param", 0x83, "host", (Field("param", "u8"),)),
+        Message("identify_req", 0x84, "host", ()),
+        Message("clear_fault", 0x85, "host", ()),
+        Message("heartbeat", 0x86, "host", ()),
+    )
+
+
+def frame_bytes(msg: Message) -> int:
+    return HEADER_BYTES + msg.size + CRC_BYTES
+
+
+def crc16(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF): the check the C++ uses."""
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+            crc &= 0xFFFF
+    return crc
+
+
+def layout_dict(model) -> dict:
+    """The protocol as plain data: what the generated Python module holds and
+    what the host decodes with (so the two cannot differ)."""
+    msgs = messages(model.counters)
+    return {
+        "protocol_version": PROTOCOL_VERSION,
+        "firmware_version": list(FIRMWARE_VERSION),
+        "spec_hash": model.spec_hash,
+        "sync": SYNC,
+        "max_payload": max(m.size for m in msgs),
+        "messages": {m.name: {"id": m.id, "direction": m.direction, "format": m.struct_format,
+                              "fields": [[f.name, f.type, f.scale, f.unit] for f in m.fields]}
+                     for m in msgs},
+        "modes": list(model.mode_names),
+        "states": list(model.state_names),
+        "state_modes": [model.mode_names.index(s.mode) for s in model.states],
+        "counters": list(model.counters),
+        "faults": list(FAULTS),
+        "ack_status": [[n, t] for n, t in ACK_STATUS],
+        "params": [{"name": p.name, "id": i, "min": p.lo, "max": p.hi, "default": p.default, "unit": p.unit}
+                   for i, p in enumerate(model.params)],
+        "imu": {"accel_g_per_lsb": model.imu.accel_mg_per_lsb / 1000.0,
+                "gyro_dps_per_lsb": model.imu.gyro_mdps_per_lsb / 1000.0},
+        "baud": model.telemetry.baud,
+        "telemetry_hz": model.telemetry.rate_hz,
+    }
+
+
+assert struct.calcsize("<IBBBBH") == 10  # the '<' formats carry no padding

@@ -1,0 +1,151 @@
+"""Rendering: the validated model -> a context -> Jinja2 templates -> files.
+
+The context holds every number already in firmware units; the spec hash is
+taken over it (canonical JSON), so a comment or reformatting in the YAML does
+not change the hash while any change the firmware or protocol would see does.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pprint
+
+import jinja2
+
+from . import protocol
+from .model import LEGS, Model
+from .units import Rounding
+
+TEMPLATES = os.path.join(os.path.dirname(__file__), "templates")
+AXIS = {"x": 0, "y": 1, "z": 2}
+OUTPUTS = ("w2r_config.h", "w2r_gait.h", "w2r_tables.cpp", "w2r_protocol.h", "w2r_protocol.py")
+
+
+def _axis(spec: str):
+    return AXIS[spec[1]], (1 if spec[0] == "+" else -1)
+
+
+def build_context(model: Model) -> tuple:
+    """Everything the templates need, in native units; and the roundings."""
+    rnd = Rounding()
+    legs = []
+    for leg, pid in zip(model.legs, model.pids):
+        cpd = leg.counts_per_deg
+        legs.append(dict(
+            name=leg.name, in1_pin=leg.in1_pin, in2_pin=leg.in2_pin, pwm_pin=leg.pwm_pin,
+            enc_a_pin=leg.enc_a_pin, enc_b_pin=leg.enc_b_pin, direction=leg.direction,
+            counts_per_rev=leg.counts_per_rev, counts_per_deg=round(cpd, 6),
+            min_counts=rnd.to_int(f"legs.{leg.name}.range_deg[0]", leg.range_deg[0], cpd, "counts"),
+            max_counts=rnd.to_int(f"legs.{leg.name}.range_deg[1]", leg.range_deg[1], cpd, "counts"),
+            tolerance_counts=max(1, rnd.to_int(f"legs.{leg.name}.tolerance_deg", leg.tolerance_deg, cpd, "counts")),
+            # leg angle in centidegrees = counts * cdeg_per_count_q16 >> 16
+            cdeg_per_count_q16=int(round(100.0 / cpd * 65536)),
+            kp=pid.kp, ki=pid.ki, kd=pid.kd, output_limit=pid.output_limit, integral_limit=pid.integral_limit,
+        ))
+    imu = model.imu
+    odr = imu.odr_hz
+    dt = 1.0 / odr
+    tau = model.estimator["tau_s"]
+    states = []
+    transitions = []
+    actions = []
+    for s in model.states:
+        tc, tcd = [], []
+        for i, t in enumerate(s.targets):
+            leg = model.legs[i]
+            if t is None:
+                tc.append("TARGET_HOLD")
+                tcd.append(0)
+            else:
+                c = rnd.to_int(f"{s.name}.targets.{LEGS[i]}", t, leg.counts_per_deg, "counts")
+                tc.append(str(c))
+                tcd.append(int(round(c / leg.counts_per_deg * 100)))
+        first_t = len(transitions)
+        for t in s.transitions:
+            for phys, native, unit, scale in t.compiled.roundings:
+                rnd.items.append(f"{s.name} -> {t.target} guard: {phys:g} {unit} -> {native}/{scale} (= {native/scale:g})")
+            transitions.append(dict(src=s.name, target=t.target, when=t.when, cxx=t.compiled.cxx,
+                                    index=len(transitions)))
+        first_a = len(actions)
+        for op, c in s.entry:
+            actions.append(dict(op=op.upper(), counter=c.upper()))
+        states.append(dict(name=s.name, mode=s.mode, target_counts=tc, target_cdeg=tcd,
+                           first_transition=first_t, n_transitions=len(s.transitions),
+                           first_action=first_a, n_actions=len(s.entry)))
+    fa, fsa = _axis(imu.forward)
+    ua, usa = _axis(imu.up)
+    pa, psa = _axis(imu.pitch)
+    msgs = protocol.messages(list(model.counters))
+    ctx = dict(
+        fw_version=protocol.FIRMWARE_VERSION, protocol_version=protocol.PROTOCOL_VERSION,
+        board=model.robot["board"],
+        inner_hz=model.inner_hz, inner_period_us=rnd.to_int("loops.inner_hz period", 1.0 / model.inner_hz, 1e6, "us"),
+        outer_hz=odr, outer_period_us=rnd.to_int("imu.odr_hz period", dt, 1e6, "us"),
+        telemetry_hz=model.telemetry.rate_hz,
+        telemetry_period_us=rnd.to_int("telemetry.rate_hz period", 1.0 / model.telemetry.rate_hz, 1e6, "us"),
+        baud=model.telemetry.baud,
+        stby_pin=model.driver["standby_pin"], idle_brake=model.driver["idle"] == "brake",
+        duty_limit=model.driver["duty_limit"],
+        duty_limit_pwm=rnd.to_int("motor_driver.duty_limit", model.driver["duty_limit"], 255, "PWM steps"),
+        battery_mv=rnd.to_int("robot.battery_v", model.robot["battery_v"], 1000, "mV"),
+        imu=dict(chip=imu.chip, cs_pin=imu.cs_pin, int_pin=imu.int_pin, who_am_i=imu.who_am_i,
+                 ctrl1_xl=imu.ctrl1_xl, ctrl2_g=imu.ctrl2_g, ctrl3_c=0x44,
+                 timeout_us=rnd.to_int("imu.timeout_s", imu.timeout_s, 1e6, "us"),
+                 accel_g_per_lsb=imu.accel_mg_per_lsb / 1000.0, gyro_dps_per_lsb=imu.gyro_mdps_per_lsb / 1000.0,
+                 accel_fs_g=imu.accel_fs_g, gyro_fs_dps=imu.gyro_fs_dps,
+                 fwd_axis=fa, fwd_sign=fsa, up_axis=ua, up_sign=usa, pitch_axis=pa, pitch_sign=psa),
+        est_tau_s=tau, est_dt_s=dt, est_alpha=tau / (tau + dt),
+        rollback_cdps=rnd.to_int("estimator.rollback_rate_dps", model.estimator["rollback_rate_dps"], 100, "cdeg/s"),
+        stall_us=rnd.to_int("safety.stall_s", model.stall_s, 1e6, "us"),
+        legs=legs,
+        modes=list(model.mode_names), initial_mode=model.initial_mode,
+        initial_state=model.initial_state, stop_state=model.stop_state,
+        uprights=[model.uprights[m] for m in model.mode_names],
+        states=states, transitions=transitions, actions=actions, counters=list(model.counters),
+        params=[dataclasses.asdict(p) for p in model.params],
+        messages=[dict(name=m.name, id=m.id, direction=m.direction, size=m.size,
+                       fields=[dataclasses.asdict(f) for f in m.fields]) for m in msgs],
+        faults=list(protocol.FAULTS), ack_status=[n for n, _ in protocol.ACK_STATUS],
+        sync=protocol.SYNC, max_payload=max(m.size for m in msgs),
+    )
+    return ctx, rnd.items
+
+
+def spec_hash(ctx: dict) -> int:
+    canon = json.dumps(ctx, sort_keys=True, separators=(",", ":"), default=str)
+    return int.from_bytes(hashlib.sha256(canon.encode()).digest()[:4], "big")
+
+
+def _cfloat(v: float) -> str:
+    text = repr(float(v))
+    if "e" not in text and "." not in text:
+        text += ".0"
+    return text + "f"
+
+
+def environment() -> jinja2.Environment:
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), undefined=jinja2.StrictUndefined,
+                             trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+    env.filters["cfloat"] = _cfloat
+    env.filters["hex2"] = lambda v: f"0x{v:02X}"
+    env.filters["cident"] = lambda s: s.upper().replace(".", "_")
+    env.filters["pyrepr"] = lambda v: pprint.pformat(v, width=100, sort_dicts=True)
+    return env
+
+
+def render_all(model: Model, source_name: str) -> tuple:
+    """Return ({filename: text}, roundings, ctx). Pure: writes nothing."""
+    ctx, roundings = build_context(model)
+    h = spec_hash(ctx)
+    model = dataclasses.replace(model, spec_hash=h)
+    env = environment()
+    full = dict(ctx, spec_hash=h, spec_hash_hex=f"{h:08x}", source=source_name,
+                layout=protocol.layout_dict(model))
+    files = {name: env.get_template(name + ".j2").render(**full) for name in OUTPUTS}
+    return files, roundings, full
+
+
+def render_diagram(ctx: dict) -> str:
+    return environment().get_template("diagram.mmd.j2").render(**ctx)

@@ -1,0 +1,532 @@
+"""Validation in passes, ESPHome style: structure, wiring, gaits, model.
+
+Each pass reports every problem it finds with a position in the YAML; a later
+pass runs only over parts that survived the earlier ones, so one mistake is
+reported once, where it was made.
+"""
+from __future__ import annotations
+
+import math
+
+from . import board as boards
+from . import geometry as geometry_mod
+from . import guards
+from .diag import Diagnostics
+from .model import LEGS, Imu, Leg, Model, Param, Pid, State, Telemetry, Transition
+from .protocol import TX_RING_BYTES, frame_bytes, messages
+from .schema import MISSING, F, check_map, check_value, near, unknown_key
+from .yamlsrc import LList, LMap
+
+PIN = F("int", lo=0, hi=255)
+
+SCHEMA = {
+    "robot": F("map", fields={
+        "name": F("str", required=False, default="walk2roll"),
+        "board": F("str", choices=tuple(boards.BOARDS)),
+        "mass_kg": F("float", lo=0, hi=100, lo_open=True, unit="kg"),
+        "length_m": F("float", lo=0, hi=10, lo_open=True, unit="m"),
+        "battery_v": F("float", lo=0, hi=36, lo_open=True, unit="V"),
+        "motor_stall_a": F("float", lo=0, hi=20, lo_open=True, unit="A"),
+        "motors_per_leg": F("int", required=False, default=1, lo=1, hi=4),
+    }),
+    "motor_driver": F("map", fields={
+        "type": F("str", choices=("tb6612fng",)),
+        "standby_pin": PIN,
+        "duty_limit": F("float", lo=0, hi=1, lo_open=True),
+        "idle": F("str", required=False, default="brake", choices=("brake", "coast")),
+    }),
+    "legs": F("map", fields={name: F("map", fields={
+        "in1_pin": PIN, "in2_pin": PIN, "pwm_pin": PIN, "enc_a_pin": PIN, "enc_b_pin": PIN,
+        "counts_per_rev": F("int", lo=4, hi=1_000_000),
+        "direction": F("int", choices=(1, -1)),
+        "range_deg": F("list"),
+        "tolerance_deg": F("float", lo=0, hi=20, lo_open=True, unit="deg"),
+    }) for name in LEGS}),
+    "imu": F("map", fields={
+        "chip": F("str", choices=tuple(boards.WHO_AM_I)),
+        "cs_pin": PIN, "int_pin": PIN,
+        "odr_hz": F("float", choices=tuple(boards.ODR_CODES), unit="Hz"),
+        "accel_fs_g": F("int", choices=tuple(boards.ACCEL_FS), unit="g"),
+        "gyro_fs_dps": F("int", choices=tuple(boards.GYRO_FS), unit="deg/s"),
+        "timeout_s": F("float", lo=0.001, hi=1.0, unit="s"),
+        "mounting": F("map", fields={"forward": F("str"), "up": F("str"), "pitch": F("str")}),
+    }),
+    "estimator": F("map", fields={
+        "tau_s": F("float", lo=0.001, hi=10, unit="s"),
+        "rollback_rate_dps": F("float", lo=0, hi=2000, lo_open=True, unit="deg/s"),
+    }),
+    "pid": F("map", fields={name: F("map", fields={
+        "kp": F("float", lo=0, hi=2), "ki": F("float", lo=0, hi=5), "kd": F("float", lo=0, hi=0.1),
+        "output_limit": F("float", lo=0, hi=1, lo_open=True),
+        "integral_limit": F("float", lo=0, hi=1),
+    }) for name in LEGS}),
+    "loops": F("map", fields={"inner_hz": F("int", lo=1000, hi=4000, unit="Hz")}),
+    "safety": F("map", fields={"stall_s": F("float", lo=0.05, hi=10, unit="s")}),
+    "telemetry": F("map", required=False, default=None, fields={
+        "baud": F("int", required=False, default=115200,
+                  choices=(9600, 19200, 38400, 57600, 115200, 230400, 250000, 500000, 1000000)),
+        "rate_hz": F("float", required=False, default=100.0, lo=1, hi=500, unit="Hz"),
+    }),
+    "modes": F("map", fields={"initial": F("str"), "stop_state": F("str")}),
+    "gaits": F("map", fields=None),    # checked by the gait pass
+    "geometry": F("map", required=False, fields=None),  # w2r.codegen.geometry
+    "plant": F("map", required=False, fields={        # HIL leg model; not firmware
+        "stall_torque_nm": F("float", required=False, lo=0, lo_open=True, unit="N m"),
+        "no_load_rpm": F("float", required=False, lo=0, lo_open=True, unit="rpm"),
+        "leg_inertia_kgm2": F("float", required=False, lo=0, lo_open=True, unit="kg m^2"),
+        "friction_nm": F("float", required=False, lo=0, unit="N m"),
+    }),
+}
+
+GAIT_FIELDS = {"upright": F("str"), "states": F("map", fields=None)}
+STATE_FIELDS = {"targets": F("map", fields=None), "entry": F("list", required=False, default=None),
+                "transitions": F("list", required=False, default=None)}
+AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
+MODE_IDS = ("stop", "walk", "roll")
+
+
+class _Pass:
+    def __init__(self, diag: Diagnostics, doc: LMap):
+        self.diag = diag
+        self.doc = doc
+
+    def node(self, *path):
+        n = self.doc
+        for p in path:
+            if not isinstance(n, LMap) or p not in n:
+                return None
+            n = n[p]
+        return n
+
+    def pos(self, *path):
+        parent = self.node(*path[:-1])
+        if isinstance(parent, LMap):
+            return parent.pos(path[-1])
+        return (1, 1)
+
+
+def _structure(p: _Pass) -> dict:
+    doc = p.doc
+    if not isinstance(doc, LMap):
+        p.diag.error((1, 1), "the spec must be a mapping of sections (robot, legs, imu, ...)")
+        return {}
+    clean = {}
+    for key in doc:
+        if key not in SCHEMA:
+            unknown_key(p.diag, "", key, doc, SCHEMA)
+    for name, spec in SCHEMA.items():
+        if name not in doc:
+            if spec.required:
+                p.diag.error((1, 1), f"section '{name}' is required but missing")
+            continue
+        if spec.fields is None:
+            if not isinstance(doc[name], LMap):
+                p.diag.error(doc.pos(name), f"{name} must be a mapping")
+            continue
+        v = check_value(p.diag, name, doc[name], spec, doc.pos(name))
+        if v is not MISSING:
+            clean[name] = v
+    if "telemetry" not in doc:
+        clean["telemetry"] = {"baud": 115200, "rate_hz": 100.0}
+    return clean
+
+
+def _legs(p: _Pass, clean: dict):
+    legs = []
+    for name in LEGS:
+        c = clean.get("legs", {}).get(name)
+        if not c or len(c) < len(SCHEMA["legs"].fields[name].fields):
+            legs.append(None)
+            continue
+        rng = p.node("legs", name, "range_deg")
+        where = f"legs.{name}.range_deg"
+        if (not isinstance(rng, LList) or len(rng) != 2 or
+                any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in rng)):
+            p.diag.error(p.pos("legs", name, "range_deg"), f"{where} must be a list of two numbers [min, max] in degrees")
+            legs.append(None)
+            continue
+        lo, hi = float(rng[0]), float(rng[1])
+        if not (lo < 0 < hi) or lo < -90 or hi > 180:
+            p.diag.error(p.pos("legs", name, "range_deg"),
+                         f"{where} = [{lo:g}, {hi:g}] must satisfy -90 <= min < 0 < max <= 180 (0 is the closed leg)")
+            legs.append(None)
+            continue
+        legs.append(Leg(name, c["in1_pin"], c["in2_pin"], c["pwm_pin"], c["enc_a_pin"], c["enc_b_pin"],
+                        c["counts_per_rev"], c["direction"], (lo, hi), c["tolerance_deg"]))
+    return legs
+
+
+def _wiring(p: _Pass, clean: dict, legs) -> None:
+    bname = clean.get("robot", {}).get("board")
+    board = boards.BOARDS.get(bname)
+    if board is None:
+        return
+    used: dict = {}
+
+    def use(pin, path, what, pwm=False, internal=False):
+        where = ".".join(path)
+        pos = p.pos(*path)
+        if not internal:
+            if pin not in board.digital_pins:
+                p.diag.error(pos, f"{where} = {pin}: {board.name} has no digital pin {pin} (0-{max(board.digital_pins)})")
+                return
+            if pin in board.reserved:
+                p.diag.error(pos, f"{where} = {pin} is reserved for {board.reserved[pin]}")
+                return
+        if pwm and pin not in board.pwm_pins:
+            p.diag.error(pos, f"{where} = {pin} has no PWM on {board.name}; use one of "
+                         + ", ".join(map(str, sorted(board.pwm_pins))))
+        if pin in used:
+            first_path, first_pos = used[pin]
+            p.diag.error(pos, f"pin {pin} is used twice: {where} and {first_path} (line {first_pos[0]})")
+        else:
+            used[pin] = (where, pos)
+
+    drv = clean.get("motor_driver", {})
+    if "standby_pin" in drv:
+        use(drv["standby_pin"], ("motor_driver", "standby_pin"), "standby")
+    for leg in legs:
+        if leg is None:
+            continue
+        for f in ("in1_pin", "in2_pin", "pwm_pin", "enc_a_pin", "enc_b_pin"):
+            use(getattr(leg, f), ("legs", leg.name, f), f, pwm=(f == "pwm_pin"))
+    imu = clean.get("imu", {})
+    for f, fixed in (("cs_pin", board.imu_cs_pin), ("int_pin", board.imu_int_pin)):
+        if f in imu:
+            if imu[f] != fixed:
+                p.diag.error(p.pos("imu", f), f"imu.{f} = {imu[f]}: the on-board IMU's {f[:-4]} line is pin {fixed} on {board.name}")
+            else:
+                use(imu[f], ("imu", f), f, internal=True)
+
+
+def _imu(p: _Pass, clean: dict):
+    c = clean.get("imu", {})
+    m = c.get("mounting")
+    if not m or len(c) < len(SCHEMA["imu"].fields) or len(m) < 3:
+        return None
+    ok = True
+    for k in ("forward", "up", "pitch"):
+        if m[k] not in AXES:
+            p.diag.error(p.pos("imu", "mounting", k), f"imu.mounting.{k} = '{m[k]}' must be one of {', '.join(AXES)}")
+            ok = False
+    if ok and len({m[k][1] for k in ("forward", "up", "pitch")}) != 3:
+        p.diag.error(p.pos("imu", "mounting"), "imu.mounting: forward, up and pitch must be three different IMU axes")
+        ok = False
+    if not ok:
+        return None
+    odr_code = boards.ODR_CODES[c["odr_hz"]]
+    a_bits, a_sens = boards.ACCEL_FS[c["accel_fs_g"]]
+    g_bits, g_sens = boards.GYRO_FS[c["gyro_fs_dps"]]
+    odr = c["odr_hz"]
+    if odr > 416:
+        p.diag.warn(p.pos("imu", "odr_hz"), f"imu.odr_hz = {odr:g} runs the outer loop that often; above 416 Hz "
+                    "the estimator and gait step take a large share of the AVR")
+    return Imu(c["chip"], c["cs_pin"], c["int_pin"], odr, c["accel_fs_g"], c["gyro_fs_dps"], c["timeout_s"],
+               m["forward"], m["up"], m["pitch"], boards.WHO_AM_I[c["chip"]],
+               (odr_code << 4) | a_bits, (odr_code << 4) | g_bits, a_sens, g_sens)
+
+
+def _pids(p: _Pass, clean: dict):
+    out = []
+    duty = clean.get("motor_driver", {}).get("duty_limit")
+    for name in LEGS:
+        c = clean.get("pid", {}).get(name)
+        if not c or len(c) < 5:
+            out.append(None)
+            continue
+        bad = False
+        if duty is not None and c["output_limit"] > duty:
+            p.diag.error(p.pos("pid", name, "output_limit"),
+                         f"pid.{name}.output_limit = {c['output_limit']:g} exceeds motor_driver.duty_limit = {duty:g}")
+            bad = True
+        if c["integral_limit"] > c["output_limit"]:
+            p.diag.error(p.pos("pid", name, "integral_limit"),
+                         f"pid.{name}.integral_limit = {c['integral_limit']:g} exceeds its output_limit = {c['output_limit']:g}")
+            bad = True
+        out.append(None if bad else Pid(c["kp"], c["ki"], c["kd"], c["output_limit"], c["integral_limit"]))
+    return out
+
+
+def make_signals(legs, imu, counters, rollback_dps) -> dict:
+    S = guards.Signal
+    gyro = imu.gyro_fs_dps if imu else 2000
+    sig = {
+        "theta_G": S("theta_G", "num", "deg", 100, -180, 180, "s.theta_G", "body angle, wrapped to (-180, 180]"),
+        "omega_G": S("omega_G", "num", "deg/s", 100, -gyro, gyro, "s.omega_G", "body rate, positive = rolling back"),
+        "t_state": S("t_state", "num", "s", 1000, 0, math.inf, "s.t_state", "time in the current state"),
+        "rolling_back": S("rolling_back", "bool", cxx="s.rolling_back",
+                          doc=f"omega_G > estimator.rollback_rate_dps ({rollback_dps:g} deg/s)"),
+        "mode": S("mode", "mode", cxx="s.mode", doc="the requested mode"),
+    }
+    for i, name in enumerate(LEGS):
+        leg = legs[i] if legs else None
+        lo, hi = (leg.range_deg if leg else (-180, 180))
+        sig[f"{name}_deg"] = S(f"{name}_deg", "num", "deg", 100, lo, hi, f"s.leg_deg[{i}]", f"{name} leg angle")
+        sig[f"{name}_reached"] = S(f"{name}_reached", "bool", cxx=f"s.reached[{i}]",
+                                   doc=f"{name} leg within its tolerance of its target")
+    for i, c in enumerate(counters):
+        sig[c] = S(c, "num", "count", 1, -32768, 32767, f"s.counters[{i}]", f"counter {c}")
+    return sig
+
+
+def _gaits(p: _Pass, clean: dict, legs, imu):
+    """Gaits, states, targets, entry actions; guards are compiled later."""
+    g = p.node("gaits")
+    if not isinstance(g, LMap):
+        return None
+    for mode in MODE_IDS:
+        if mode not in g:
+            p.diag.error(g.pos_self, f"gaits.{mode} is required (the modes are {', '.join(MODE_IDS)})")
+    for key in g:
+        if key not in MODE_IDS:
+            unknown_key(p.diag, "gaits", key, g, MODE_IDS)
+    raw_states = []   # (mode, name, LMap)
+    uprights = {}
+    seen_state: dict = {}
+    for mode in [m for m in MODE_IDS if m in g]:
+        gnode = g[mode]
+        where = f"gaits.{mode}"
+        if not isinstance(gnode, LMap):
+            p.diag.error(g.pos(mode), f"{where} must be a mapping with 'upright' and 'states'")
+            continue
+        gc = check_map(p.diag, where, gnode, GAIT_FIELDS)
+        states = gnode.get("states") if "states" in gc else None
+        if not isinstance(states, LMap):
+            continue
+        if not states:
+            p.diag.error(gnode.pos("states"), f"{where}.states is empty")
+        for sname, snode in states.items():
+            if not isinstance(sname, str) or not sname.isidentifier():
+                p.diag.error(states.keypos(sname), f"state name '{sname}' must be an identifier (letters, digits, _)")
+                continue
+            if sname in seen_state:
+                p.diag.error(states.keypos(sname), f"state '{sname}' is defined twice (also in gaits.{seen_state[sname][0]}, line {seen_state[sname][1][0]})")
+                continue
+            seen_state[sname] = (mode, states.keypos(sname))
+            if not isinstance(snode, LMap):
+                p.diag.error(states.pos(sname), f"{where}.states.{sname} must be a mapping with targets and transitions")
+                continue
+            raw_states.append((mode, sname, snode))
+        if "upright" in gc:
+            uprights[mode] = (gc["upright"], gnode.pos("upright"))
+
+    names = [s[1] for s in raw_states]
+    for mode, (name, pos) in uprights.items():
+        if name not in names:
+            p.diag.error(pos, f"gaits.{mode}.upright: unknown state '{name}'{near(name, names)}")
+        elif seen_state[name][0] != mode:
+            p.diag.error(pos, f"gaits.{mode}.upright: state '{name}' belongs to gaits.{seen_state[name][0]}")
+
+    counters = []
+    for mode, sname, snode in raw_states:
+        for act in (snode.get("entry") or []):
+            if isinstance(act, LMap) and len(act) == 1:
+                (op, cname), = act.items()
+                if op in ("inc", "reset") and isinstance(cname, str) and cname.isidentifier() and cname not in counters:
+                    counters.append(cname)
+    return raw_states, uprights, names, counters
+
+
+def _states(p: _Pass, raw_states, uprights, names, counters, legs, signals, mode_names):
+    states = []
+    for mode, sname, snode in raw_states:
+        where = f"gaits.{mode}.states.{sname}"
+        sc = check_map(p.diag, where, snode, STATE_FIELDS)
+        targets = []
+        tnode = snode.get("targets")
+        if isinstance(tnode, LMap):
+            for key in tnode:
+                if key not in LEGS:
+                    unknown_key(p.diag, f"{where}.targets", key, tnode, LEGS)
+            for i, leg_name in enumerate(LEGS):
+                if leg_name not in tnode:
+                    p.diag.error(tnode.pos_self, f"{where}.targets.{leg_name} is required (degrees or 'hold')")
+                    targets.append(None)
+                    continue
+                v = tnode[leg_name]
+                tpos = tnode.pos(leg_name)
+                if v == "hold":
+                    targets.append("hold")
+                elif isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    p.diag.error(tpos, f"{where}.targets.{leg_name} must be an angle in degrees or 'hold', not {v!r}")
+                    targets.append(None)
+                else:
+                    leg = legs[i]
+                    if leg and not (leg.range_deg[0] <= v <= leg.range_deg[1]):
+                        p.diag.error(tpos, f"{where}.targets.{leg_name} = {v:g} deg is outside the leg's mechanical range "
+                                     f"[{leg.range_deg[0]:g}, {leg.range_deg[1]:g}] (legs.{leg_name}.range_deg)")
+                        targets.append(None)
+                    else:
+                        targets.append(float(v))
+        elif "targets" in snode:
+            p.diag.error(snode.pos("targets"), f"{where}.targets must be a mapping: {{front: DEG, rear: DEG}}")
+        entry = []
+        enode = snode.get("entry")
+        if isinstance(enode, LList):
+            for i, act in enumerate(enode):
+                if not (isinstance(act, LMap) and len(act) == 1):
+                    p.diag.error(enode.pos(i), f"{where}.entry[{i}] must be one action: {{inc: COUNTER}} or {{reset: COUNTER}}")
+                    continue
+                (op, cname), = act.items()
+                if op not in ("inc", "reset"):
+                    p.diag.error(act.keypos(op), f"{where}.entry[{i}]: unknown action '{op}'{near(str(op), ['inc', 'reset'])}")
+                elif not (isinstance(cname, str) and cname.isidentifier()):
+                    p.diag.error(act.pos(op), f"{where}.entry[{i}]: counter name must be an identifier")
+                elif cname in signals and signals[cname].unit != "count":
+                    p.diag.error(act.pos(op), f"{where}.entry[{i}]: '{cname}' is a signal name, not a counter")
+                else:
+                    entry.append((op, cname))
+        transitions = []
+        trnode = snode.get("transitions")
+        if isinstance(trnode, LList):
+            for i, tr in enumerate(trnode):
+                tw = f"{where}.transitions[{i}]"
+                if not isinstance(tr, LMap):
+                    p.diag.error(trnode.pos(i), f"{tw} must be a mapping {{to: STATE, when: GUARD}}")
+                    continue
+                tc = check_map(p.diag, tw, tr, {"to": F("str"), "when": F("str")})
+                if "to" in tc and tc["to"] not in names:
+                    p.diag.error(tr.pos("to"), f"{tw}.to: unknown state '{tc['to']}'{near(tc['to'], names)}")
+                    continue
+                if "when" not in tc or "to" not in tc:
+                    continue
+                gpos = tr.pos("when")
+                try:
+                    comp = guards.compile_guard(tc["when"], signals, list(mode_names))
+                except guards.GuardError as exc:
+                    p.diag.error(_guard_pos(p, gpos, tc["when"], exc.offset), f"{tw}.when: {exc.message}")
+                    continue
+                reason = guards.never_holds(comp.tree, signals)
+                if reason:
+                    p.diag.warn(gpos, f"{tw}.when can never hold: {reason}")
+                transitions.append(Transition(tc["to"], tc["when"], comp, gpos))
+        if None in targets or len(targets) != 2:
+            continue
+        states.append(State(sname, mode, tuple(None if t == "hold" else t for t in targets),
+                            tuple(entry), tuple(transitions), snode.pos_self))
+    return states
+
+
+def _guard_pos(p: _Pass, pos, text: str, offset: int):
+    """Map an offset inside a guard string to a column in the YAML line."""
+    line, col = pos
+    if 1 <= line <= len(p.diag.lines):
+        src = p.diag.lines[line - 1]
+        idx = src.find(text, col - 1)
+        if idx >= 0:
+            return (line, idx + 1 + offset)
+        if col - 1 < len(src) and src[col - 1] in "\"'":
+            return (line, col + 1 + offset)
+    return pos
+
+
+def _model_checks(p: _Pass, states, uprights, clean, mode_names):
+    by_name = {s.name: s for s in states}
+    modes = clean.get("modes", {})
+    stop = modes.get("stop_state")
+    init_mode = modes.get("initial")
+    ok = True
+    if init_mode is not None and init_mode not in mode_names:
+        p.diag.error(p.pos("modes", "initial"), f"modes.initial: unknown mode '{init_mode}'{near(init_mode, mode_names)}")
+        ok = False
+    if stop is not None:
+        if stop not in by_name:
+            p.diag.error(p.pos("modes", "stop_state"), f"modes.stop_state: unknown state '{stop}'{near(stop, list(by_name))}")
+            ok = False
+        elif by_name[stop].mode != "stop":
+            p.diag.error(p.pos("modes", "stop_state"), f"modes.stop_state: '{stop}' is not a state of gaits.stop")
+            ok = False
+    if not ok or init_mode is None or stop is None or init_mode not in uprights:
+        if init_mode is not None and init_mode in mode_names and init_mode not in uprights:
+            p.diag.error(p.pos("modes", "initial"), f"no initial state: gaits.{init_mode} has no valid 'upright' state")
+        return
+    for s in states:
+        where = f"gaits.{s.mode}.states.{s.name}"
+        if not s.transitions:
+            p.diag.error(s.pos, f"{where} has no way out: it needs at least one transition")
+        for t in s.transitions:
+            dst = by_name.get(t.target)
+            if dst is None or dst.mode == s.mode:
+                continue
+            up_src = uprights.get(s.mode, (None,))[0]
+            up_dst = uprights.get(dst.mode, (None,))[0]
+            if dst.mode == "stop":
+                continue  # stopping is always allowed
+            if s.mode != "stop" and s.name != up_src:
+                p.diag.error(t.pos, f"mode change {s.mode} -> {dst.mode} from '{s.name}' must leave from the upright "
+                             f"state '{up_src}' (gaits.{s.mode}.upright)")
+            elif t.target != up_dst:
+                p.diag.error(t.pos, f"mode change {s.mode} -> {dst.mode} must enter the upright state '{up_dst}', "
+                             f"not '{t.target}'")
+    # reachability from the initial state; a stop request reaches stop_state from anywhere
+    start = uprights[init_mode][0]
+    seen, todo = {start, stop}, [start, stop]
+    while todo:
+        cur = by_name.get(todo.pop())
+        for t in (cur.transitions if cur else ()):
+            if t.target not in seen:
+                seen.add(t.target)
+                todo.append(t.target)
+    for s in states:
+        if s.name not in seen:
+            p.diag.error(s.pos, f"state '{s.name}' is unreachable from the initial state '{start}'")
+
+
+def _params(clean, pids, estimator):
+    out = []
+    for name, pid in zip(LEGS, pids):
+        for f, hi, unit in (("kp", 2, "1/deg"), ("ki", 5, "1/(deg s)"), ("kd", 0.1, "s/deg"),
+                            ("output_limit", clean["motor_driver"]["duty_limit"], "duty"), ("integral_limit", 1, "duty")):
+            out.append(Param(f"pid.{name}.{f}", 0.0, float(hi), float(getattr(pid, f)), unit))
+    out.append(Param("estimator.tau_s", 0.001, 10.0, float(estimator["tau_s"]), "s"))
+    return tuple(out)
+
+
+def validate(doc, diag: Diagnostics, path: str):
+    """Run every pass; returns a Model, or None when there are errors."""
+    p = _Pass(diag, doc)
+    clean = _structure(p)
+    if not isinstance(doc, LMap):
+        return None
+    legs = _legs(p, clean)
+    _wiring(p, clean, legs)
+    imu = _imu(p, clean)
+    pids = _pids(p, clean)
+    geometry = None
+    if isinstance(doc.get("geometry"), LMap):
+        geometry = geometry_mod.check(doc["geometry"], diag)
+    gait = _gaits(p, clean, legs, imu)
+    states = []
+    uprights = {}
+    counters = []
+    mode_names = tuple(m for m in MODE_IDS)
+    if gait:
+        raw_states, upr, names, counters = gait
+        uprights = {m: v for m, v in upr.items()}
+        rollback = clean.get("estimator", {}).get("rollback_rate_dps", 0.0)
+        signals = make_signals(legs if None not in legs else None, imu, counters, rollback)
+        states = _states(p, raw_states, uprights, names, counters, legs, signals, mode_names)
+        if len(states) == len(raw_states):
+            _model_checks(p, states, uprights, clean, mode_names)
+    tel = clean.get("telemetry") or {}
+    if "baud" in tel and "rate_hz" in tel and gait:
+        msgs = {m.name: m for m in messages(counters)}
+        fb = frame_bytes(msgs["telemetry"])
+        bps = fb * tel["rate_hz"] * 10
+        if fb > TX_RING_BYTES:
+            diag.error(p.pos("gaits"), f"the telemetry frame would be {fb} bytes with {len(counters)} counters; "
+                       f"it must fit the {TX_RING_BYTES}-byte transmit ring: use fewer counters")
+        elif bps > 0.6 * tel["baud"]:
+            where = p.pos("telemetry", "rate_hz") if p.node("telemetry", "rate_hz") is not None else p.pos("telemetry")
+            diag.error(where, f"telemetry.rate_hz = {tel['rate_hz']:g}: {fb}-byte frames need {bps:.0f} bit/s, more than "
+                       f"60 % of {tel['baud']} baud; lower the rate or raise the baud")
+    if diag.errors:
+        return None
+    uprights_clean = {m: n for m, (n, _) in uprights.items()}
+    return Model(
+        path=path, robot=clean["robot"], driver=clean["motor_driver"], legs=tuple(legs), imu=imu,
+        estimator=clean["estimator"], pids=tuple(pids), inner_hz=clean["loops"]["inner_hz"],
+        stall_s=clean["safety"]["stall_s"], telemetry=Telemetry(tel["baud"], tel["rate_hz"]),
+        initial_mode=clean["modes"]["initial"], stop_state=clean["modes"]["stop_state"],
+        mode_names=mode_names, uprights=uprights_clean, states=tuple(states), counters=tuple(counters),
+        params=_params(clean, pids, clean["estimator"]), geometry=geometry, plant=dict(clean.get("plant") or {}))

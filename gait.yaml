@@ -1,0 +1,158 @@
+# walk2roll default robot: the prototype and controller of the paper
+# ("walk2roll", ../shared/reference/walk2roll-paper.tex). Units are physical
+# (degrees, seconds, hertz, volts, amperes); w2r-codegen converts them to the
+# firmware's native units and reports every rounding.
+#
+# Sign conventions (paper, Section II.A): body angle theta_G about the lateral
+# axis, 0 = upright, forward (clockwise) rolling makes theta_G decrease; leg
+# "front" is the paper's "+" leg, "rear" the "-" leg; leg angle 0 = nominal
+# (closed), positive = opening.
+#
+# Mapping to the authors' original sketches: their "front" leg (driver channel
+# B) is the paper's rear leg and their "back" leg (channel A) is the paper's
+# front leg; their state numbers differ too. This file uses the paper's names.
+
+robot:
+  name: walk2roll-prototype
+  board: uno_wifi_rev2
+  mass_kg: 0.373            # Section IV.A: total mass with batteries
+  length_m: 0.11            # Section IV.A: 110 x 113 x 109 mm upright
+  battery_v: 7.4            # two 3.7 V 18650 cells in series (Section IV.A)
+  motor_stall_a: 0.55       # FIT0487 gearmotor stall current, per motor;
+                            # used only by the eq. (4) energy estimate
+  motors_per_leg: 2         # two gearmotors in parallel per leg (Section IV.A)
+
+motor_driver:
+  type: tb6612fng
+  standby_pin: 6
+  duty_limit: 0.59          # 150/255, the original controller's PWM clamp
+  idle: brake               # brake (IN1 = IN2 = high) or coast when duty = 0
+
+legs:
+  front:                    # paper "+" leg; original sketch "back", channel A
+    in1_pin: 5
+    in2_pin: 4
+    pwm_pin: 3
+    enc_a_pin: 10
+    enc_b_pin: 11
+    counts_per_rev: 9818    # 4x decoding; the original sketch reached about
+                            # 1500 counts at the 55 degree stop (27.3 per degree)
+    direction: 1            # +1: positive duty opens the leg
+    range_deg: [-10, 45]    # Section IV.A: 55 degrees of travel about nominal
+    tolerance_deg: 2.0      # "reached target" band for guards
+  rear:                     # paper "-" leg; original sketch "front", channel B
+    in1_pin: 7
+    in2_pin: 8
+    pwm_pin: 9
+    enc_a_pin: 13
+    enc_b_pin: 12
+    counts_per_rev: 9818
+    direction: 1
+    range_deg: [-10, 45]
+    tolerance_deg: 2.0
+
+imu:
+  chip: lsm6ds3             # LSM6DS3 or LSM6DS3TR-C on the board's SPI bus
+  cs_pin: 30
+  int_pin: 31
+  odr_hz: 208               # legal LSM6DS3 codes only; the original ran 104 Hz
+  accel_fs_g: 4
+  gyro_fs_dps: 1000         # rolling peaks well above 500 deg/s
+  timeout_s: 0.05           # no new sample for this long -> IMU fault
+  mounting:                 # which IMU axis points forward / up in the body
+    forward: +y
+    up: +z
+    pitch: +x               # body rate = +gyro_x (nose up = theta_G rising)
+
+estimator:
+  # theta_G = atan2(a_forward, a_up) (Section IV.B), fused with the gyroscope
+  # by a complementary filter so impacts do not flip the event controller.
+  tau_s: 0.25
+  rollback_rate_dps: 40     # body rate above this (backward) is a rollback
+
+pid:
+  # Gains in duty (fraction of full PWM) per degree of leg error; the
+  # original's 0.03 / 0.02 / 0.001 V per count against 5 V are about these.
+  front: {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2}
+  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2}
+
+loops:
+  inner_hz: 1000            # encoder PID; outer loop runs on every IMU sample
+
+safety:
+  stall_s: 0.5              # duty saturated and encoder still this long -> fault
+
+telemetry:
+  baud: 115200
+  rate_hz: 100
+
+modes:
+  initial: stop             # the robot holds still until the host asks
+  stop_state: STOP          # a stop request from any state goes here at once
+
+gaits:
+  stop:
+    upright: STOP
+    states:
+      STOP:
+        targets: {front: hold, rear: hold}
+        transitions:
+          - {to: A,  when: "mode == walk"}
+          - {to: S1, when: "mode == roll"}
+
+  roll:
+    # Section III.B and the control diagram: S1 closed, S2 front partly open,
+    # S3 both open, S1 again past -pi; R1 / R2 recovery.
+    upright: S1
+    states:
+      S1:
+        targets: {front: 0, rear: 0}
+        transitions:
+          - {to: A,  when: "mode == walk and theta_G > -15 and theta_G < 15 and abs(omega_G) < 20"}
+          - {to: R1, when: "rolling_back and theta_G < -20 and theta_G > -120"}
+          - {to: R1, when: "t_state > 1.0 and theta_G > -60 and theta_G < 30 and abs(omega_G) < 15"}
+          - {to: S2, when: "theta_G < -30 and theta_G > -120"}
+      S2:
+        targets: {front: 25, rear: 0}
+        transitions:
+          - {to: S1, when: "rolling_back"}
+          - {to: S3, when: "theta_G < -90"}
+      S3:
+        targets: {front: 45, rear: 45}
+        entry: [{inc: rolls}]
+        transitions:
+          - {to: S1, when: "theta_G > 0 and theta_G < 150"}
+          - {to: S1, when: "rolling_back and theta_G > -150 and theta_G < 0"}
+          - {to: R2, when: "t_state > 0.8 and theta_G < -120 and abs(omega_G) < 20"}
+      R1:
+        # rear-leg kick to restart forward rolling (original: 700 counts, 0.5 s)
+        targets: {front: 0, rear: 26}
+        entry: [{inc: recoveries}]
+        transitions:
+          - {to: S1, when: "t_state > 0.5"}
+      R2:
+        # front retracts, rear stays open; back to S3 while still near -pi
+        targets: {front: 0, rear: 45}
+        entry: [{inc: recoveries}]
+        transitions:
+          - {to: S3, when: "t_state > 0.3 and (theta_G < -150 or theta_G > 170)"}
+          - {to: S1, when: "t_state > 0.3"}
+
+  walk:
+    # Section III.C: inchworm gait, about 1 s per cycle.
+    upright: A
+    states:
+      A:
+        targets: {front: 45, rear: 45}
+        entry: [{inc: steps}]
+        transitions:
+          - {to: S1, when: "mode == roll and front_reached and rear_reached"}
+          - {to: B,  when: "mode == walk and t_state > 0.3 and front_reached and rear_reached"}
+      B:
+        targets: {front: 45, rear: 22}      # rear retracts: body leans back
+        transitions:
+          - {to: C, when: "rear_reached or t_state > 0.4"}
+      C:
+        targets: {front: 15, rear: 22}      # front partly retracts: CoM over rear
+        transitions:
+          - {to: A, when: "front_reached or t_state > 0.4"}
