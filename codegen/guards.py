@@ -235,6 +235,8 @@ class Checker:
         return s
 
     def kind_of(self, node) -> str:
+        if isinstance(node, Cmp):
+            return "bool"
         if isinstance(node, Num):
             return "lit"
         if isinstance(node, Const):
@@ -287,6 +289,10 @@ class Checker:
         return self.sig(node).cxx
 
     def lower_cmp(self, node: Cmp):
+        for a, b in ((node.left, node.right), (node.right, node.left)):
+            if (isinstance(a, Name) and a.name in self.signals and self.signals[a.name].kind == "mode"
+                    and isinstance(b, Name) and b.name not in self.modes and b.name not in self.signals):
+                raise GuardError(b.offset, f"unknown mode '{b.name}'{near(b.name, self.modes)} (modes: {', '.join(self.modes)})")
         lk, rk = self.kind_of(node.left), self.kind_of(node.right)
         cop = node.op
         # mode == walk

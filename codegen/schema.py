@@ -50,16 +50,21 @@ def _type_name(v) -> str:
     return type(v).__name__
 
 
+def _fmt(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def check_value(diag, where: str, value, spec: F, pos) -> Any:
     """Check one value against its field spec; returns the value or MISSING."""
     unit = f" {spec.unit}" if spec.unit else ""
+    in_unit = f" (in {spec.unit})" if spec.unit else ""
     if spec.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             diag.error(pos, f"{where} must be an integer, not {_type_name(value)}")
             return MISSING
     elif spec.kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            diag.error(pos, f"{where} must be a number{unit}, not {_type_name(value)}")
+            diag.error(pos, f"{where} must be a number{in_unit}, not {_type_name(value)}")
             return MISSING
         if not math.isfinite(value):
             diag.error(pos, f"{where} must be a finite number")
@@ -86,19 +91,20 @@ def check_value(diag, where: str, value, spec: F, pos) -> Any:
             return MISSING
     if spec.choices is not None and value not in spec.choices:
         legal = ", ".join(str(c) for c in spec.choices)
-        diag.error(pos, f"{where} = {value}{unit} is not one of the legal values: {legal}")
+        legal = ", ".join(_fmt(c) for c in spec.choices)
+        diag.error(pos, f"{where} = {_fmt(value)}{unit} is not one of the legal values: {legal}")
         return MISSING
     if spec.kind in ("int", "float") and (spec.lo is not None or spec.hi is not None):
         low_bad = spec.lo is not None and (value <= spec.lo if spec.lo_open else value < spec.lo)
         high_bad = spec.hi is not None and value > spec.hi
         if low_bad or high_bad:
-            diag.error(pos, f"{where} = {value}{unit} is out of range {spec.describe_range()}")
+            diag.error(pos, f"{where} = {_fmt(value)}{unit} is out of range {spec.describe_range()}")
             return MISSING
     return value
 
 
 def unknown_key(diag, where: str, key, node: LMap, known) -> None:
-    guess = difflib.get_close_matches(str(key), [str(k) for k in known], n=1, cutoff=0.6)
+    guess = difflib.get_close_matches(str(key), [str(k) for k in known], n=1, cutoff=0.5)
     hint = f"; did you mean '{guess[0]}'?" if guess else f" (known: {', '.join(sorted(map(str, known)))})"
     prefix = f"{where}: " if where else ""
     diag.error(node.keypos(key), f"{prefix}unknown key '{key}'{hint}")
@@ -129,5 +135,5 @@ def check_map(diag, where: str, node: LMap, fields: dict) -> dict:
 
 
 def near(name: str, options) -> str:
-    guess = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
+    guess = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
     return f"; did you mean '{guess[0]}'?" if guess else ""

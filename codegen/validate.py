@@ -283,7 +283,7 @@ def _gaits(p: _Pass, clean: dict, legs, imu):
     raw_states = []   # (mode, name, LMap)
     uprights = {}
     seen_state: dict = {}
-    for mode in [m for m in MODE_IDS if m in g]:
+    for mode in [m for m in g if m in MODE_IDS]:   # file order: errors land on the later copy
         gnode = g[mode]
         where = f"gaits.{mode}"
         if not isinstance(gnode, LMap):
@@ -306,7 +306,7 @@ def _gaits(p: _Pass, clean: dict, legs, imu):
             if not isinstance(snode, LMap):
                 p.diag.error(states.pos(sname), f"{where}.states.{sname} must be a mapping with targets and transitions")
                 continue
-            raw_states.append((mode, sname, snode))
+            raw_states.append((mode, sname, snode, states.keypos(sname)))
         if "upright" in gc:
             uprights[mode] = (gc["upright"], gnode.pos("upright"))
 
@@ -318,7 +318,7 @@ def _gaits(p: _Pass, clean: dict, legs, imu):
             p.diag.error(pos, f"gaits.{mode}.upright: state '{name}' belongs to gaits.{seen_state[name][0]}")
 
     counters = []
-    for mode, sname, snode in raw_states:
+    for mode, sname, snode, _ in raw_states:
         for act in (snode.get("entry") or []):
             if isinstance(act, LMap) and len(act) == 1:
                 (op, cname), = act.items()
@@ -329,7 +329,7 @@ def _gaits(p: _Pass, clean: dict, legs, imu):
 
 def _states(p: _Pass, raw_states, uprights, names, counters, legs, signals, mode_names):
     states = []
-    for mode, sname, snode in raw_states:
+    for mode, sname, snode, spos in raw_states:
         where = f"gaits.{mode}.states.{sname}"
         sc = check_map(p.diag, where, snode, STATE_FIELDS)
         targets = []
@@ -403,7 +403,7 @@ def _states(p: _Pass, raw_states, uprights, names, counters, legs, signals, mode
         if None in targets or len(targets) != 2:
             continue
         states.append(State(sname, mode, tuple(None if t == "hold" else t for t in targets),
-                            tuple(entry), tuple(transitions), snode.pos_self))
+                            tuple(entry), tuple(transitions), spos))
     return states
 
 
@@ -505,8 +505,10 @@ def validate(doc, diag: Diagnostics, path: str):
         uprights = {m: v for m, v in upr.items()}
         rollback = clean.get("estimator", {}).get("rollback_rate_dps", 0.0)
         signals = make_signals(legs if None not in legs else None, imu, counters, rollback)
+        n_errors = len(diag.errors)
         states = _states(p, raw_states, uprights, names, counters, legs, signals, mode_names)
-        if len(states) == len(raw_states):
+        # model checks over a partial graph would only echo the errors above
+        if len(states) == len(raw_states) and len(diag.errors) == n_errors:
             _model_checks(p, states, uprights, clean, mode_names)
     tel = clean.get("telemetry") or {}
     if "baud" in tel and "rate_hz" in tel and gait:

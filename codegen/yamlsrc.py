@@ -99,7 +99,9 @@ def load(text: str, diag):
         pos = (mark.line + 1, mark.column + 1) if mark else (1, 1)
         problem = exc.problem or "invalid YAML"
         if exc.context:
-            problem = f"{exc.context}: {problem}"
+            cm = exc.context_mark
+            where = f" started on line {cm.line + 1}" if cm is not None and mark is not cm else ""
+            problem = f"{problem} ({exc.context.replace('while ', '')}{where})"
         diag.error(pos, f"YAML syntax error: {problem}")
         return None
     except yaml.YAMLError as exc:  # reader errors (bad bytes) carry no mark

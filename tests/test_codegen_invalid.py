@@ -1,0 +1,146 @@
+"""The invalid-spec corpus: each mutation of the default spec must fail with
+exit code 2, the exact gait.yaml:LINE:COL, a message a user can act on, and
+nothing written."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+R1_TRANSITIONS = '''        transitions:
+          - {to: S1, when: "t_state > 0.5"}'''
+
+# (id, old text, new text, marker at the reported position, message fragment)
+# The marker is a substring of the mutated spec; the error must point at its
+# first character (offset added where the marker is wider than the point).
+CORPUS = [
+    ("yaml-syntax", "  battery_v: 7.4", "  battery_v: [7.4", "motor_stall_a",
+     "YAML syntax error: expected ',' or ']', but got '<scalar>' (parsing a flow sequence started on line 20)"),
+    ("duplicate-key", "  length_m: 0.11", "  length_m: 0.11\n  mass_kg: 0.5", "mass_kg: 0.5",
+     "duplicate key 'mass_kg' (first defined on line 18)"),
+    ("unknown-key-did-you-mean", "  battery_v: 7.4", "  batery_v: 7.4", "batery_v", "did you mean 'battery_v'?"),
+    ("missing-required", "  mass_kg: 0.373 ", "  # mass removed ", "name: walk2roll", "robot.mass_kg is required but missing"),
+    ("wrong-type", "  mass_kg: 0.373 ", "  mass_kg: heavy ", "heavy", "robot.mass_kg must be a number (in kg), not the string 'heavy'"),
+    ("out-of-range", "  duty_limit: 0.59", "  duty_limit: 1.5", "1.5", "motor_driver.duty_limit = 1.5 is out of range"),
+    ("target-outside-range", "targets: {front: 45, rear: 45}\n        entry: [{inc: rolls}]",
+     "targets: {front: 50, rear: 45}\n        entry: [{inc: rolls}]", "50, rear: 45}\n        entry",
+     "gaits.roll.states.S3.targets.front = 50 deg is outside the leg's mechanical range [-10, 45]"),
+    ("illegal-odr", "  odr_hz: 208", "  odr_hz: 200", "200", "imu.odr_hz = 200 Hz is not one of the legal values"),
+    ("illegal-accel-fs", "  accel_fs_g: 4", "  accel_fs_g: 3", "accel_fs_g: |3", "imu.accel_fs_g = 3 g is not one of the legal values: 2, 4, 8, 16"),
+    ("pwm-on-pin-11", "    pwm_pin: 3", "    pwm_pin: 11", "11\n    enc_a_pin: 10", "legs.front.pwm_pin = 11 has no PWM on uno_wifi_rev2"),
+    ("pin-used-twice", "    in1_pin: 7", "    in1_pin: 5", "5\n    in2_pin: 8", "pin 5 is used twice: legs.rear.in1_pin and legs.front.in1_pin"),
+    ("reserved-pin", "  standby_pin: 6", "  standby_pin: 1", "1\n", "motor_driver.standby_pin = 1 is reserved for Serial TX"),
+    ("telemetry-too-fast", "  rate_hz: 100", "  rate_hz: 200", "rate_hz: |200", "more than 60 % of 115200 baud"),
+    ("illegal-baud", "  baud: 115200", "  baud: 115201", "115201", "telemetry.baud = 115201 is not one of the legal values"),
+    ("unknown-target-state", '{to: S2, when: "theta_G < -30', '{to: S4, when: "theta_G < -30', "S4", "unknown state 'S4'; did you mean"),
+    ("unknown-signal", '"theta_G < -90"', '"theta < -90"', "theta < -90", "unknown signal 'theta'; did you mean 'theta_G'?"),
+    ("unit-mismatch", '{to: S1, when: "t_state > 0.5"}', '{to: S1, when: "t_state > theta_G"}', "> theta_G",
+     "cannot compare 't_state' (s) with 'theta_G' (deg)"),
+    ("unknown-mode", '{to: A,  when: "mode == walk"}', '{to: A,  when: "mode == jog"}', "jog", "unknown mode 'jog'"),
+    ("guard-syntax", '{to: S1, when: "t_state > 0.5"}', '{to: S1, when: "t_state > > 0.5"}', "> 0.5\"}",
+     "unexpected '>' where a value was expected"),
+    ("bool-compared", '"rolling_back"}', '"rolling_back > 1"}', "rolling_back |> 1", "conditions cannot be compared"),
+    ("bare-value-guard", '"theta_G < -90"', '"theta_G"', "theta_G\"", "not a bare value"),
+    ("no-initial-state", "  initial: stop", "  initial: hover", "hover", "modes.initial: unknown mode 'hover'"),
+    ("unreachable-state", '{to: R2, when: "t_state > 0.8', '{to: S1, when: "t_state > 0.8', "R2:\n", "state 'R2' is unreachable"),
+    ("no-way-out", R1_TRANSITIONS, "        transitions: []", "R1:\n", "gaits.roll.states.R1 has no way out"),
+    ("mode-change-not-upright", '{to: C, when: "rear_reached or t_state > 0.4"}',
+     '{to: C, when: "rear_reached or t_state > 0.4"}\n          - {to: S1, when: "mode == roll"}', "\"mode == roll\"}\n      C",
+     "mode change walk -> roll from 'B' must leave from the upright state 'A'"),
+    ("mode-change-enters-non-upright", '{to: S1, when: "mode == roll"}\n', '{to: S2, when: "mode == roll"}\n', "\"mode == roll\"}\n\n",
+     "must enter the upright state 'S1', not 'S2'"),
+    ("stop-state-wrong-gait", "  stop_state: STOP", "  stop_state: S1", "S1  ", "modes.stop_state: 'S1' is not a state of gaits.stop"),
+    ("integral-over-output", "output_limit: 0.59, integral_limit: 0.2}\n  rear", "output_limit: 0.3, integral_limit: 0.4}\n  rear",
+     "0.4}\n  rear", "pid.front.integral_limit = 0.4 exceeds its output_limit = 0.3"),
+    ("output-over-duty-limit", "output_limit: 0.59, integral_limit: 0.2}\n  rear", "output_limit: 0.7, integral_limit: 0.2}\n  rear",
+     "0.7,", "pid.front.output_limit = 0.7 exceeds motor_driver.duty_limit = 0.59"),
+    ("mounting-same-axis", "    up: +z", "    up: +y", "forward: +y", "forward, up and pitch must be three different IMU axes"),
+    ("counts-not-integer", "    counts_per_rev: 9818    #", "    counts_per_rev: 9818.5  #", "9818.5", "legs.front.counts_per_rev must be an integer"),
+    ("range-without-zero", "    range_deg: [-10, 45]    #", "    range_deg: [10, 45]     #", "[10, 45]", "must satisfy -90 <= min < 0 < max <= 180"),
+    ("unknown-entry-action", "entry: [{inc: rolls}]", "entry: [{add: rolls}]", "add: rolls", "unknown action 'add'"),
+    ("bad-direction", "    direction: 1            # +1", "    direction: 2            # +1", "direction: |2", "legs.front.direction = 2 is not one of the legal values"),
+    ("unknown-section", "safety:\n", "safty:\n", "safty", "unknown key 'safty'; did you mean 'safety'?"),
+    ("imu-cs-pin", "  cs_pin: 30", "  cs_pin: 2", "2\n  int_pin", "imu.cs_pin = 2: the on-board IMU's cs line is pin 30"),
+    ("state-twice", "      B:\n", "      S1:\n", "S1:\n        targets: {front: 45, rear: 22}", "state 'S1' is defined twice"),
+]
+
+
+def pos_of(text: str, marker: str):
+    # "a|b": the position is where the bar is, in the first match of "ab"
+    at = marker.find("|")
+    idx = text.index(marker.replace("|", "")) + max(at, 0)
+    line = text.count("\n", 0, idx) + 1
+    col = idx - (text.rfind("\n", 0, idx) + 1) + 1
+    return line, col
+
+
+@pytest.mark.parametrize("case", CORPUS, ids=[c[0] for c in CORPUS])
+def test_invalid_spec(tmp_path, default_spec_text, case):
+    name, old, new, marker, fragment = case
+    assert default_spec_text.count(old) >= 1, f"corpus entry {name} no longer matches gait.yaml"
+    text = default_spec_text.replace(old, new, 1)
+    spec = tmp_path / "gait.yaml"
+    spec.write_text(text)
+    out = tmp_path / "gen"
+    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert not out.exists(), "nothing may be written for an invalid spec"
+    assert r.stdout == ""
+    line, col = pos_of(text, marker)
+    expected = f"{spec}:{line}:{col}: "
+    hits = [l for l in r.stderr.splitlines() if l.startswith(expected)]
+    assert hits, f"expected an error at {expected}\n{r.stderr}"
+    assert any(fragment in h for h in hits), f"{fragment!r} not in {hits}"
+    # each error is followed by the offending line and a caret under the column
+    lines = r.stderr.splitlines()
+    i = lines.index(hits[0])
+    assert lines[i + 1] == "    " + text.splitlines()[line - 1]
+    assert lines[i + 2] == "    " + " " * (col - 1) + "^"
+
+
+def test_corpus_is_large_enough():
+    assert len(CORPUS) >= 25
+
+
+def test_every_error_of_a_run_is_reported(tmp_path, default_spec_text):
+    text = default_spec_text.replace("  duty_limit: 0.59", "  duty_limit: 1.5").replace("  odr_hz: 208", "  odr_hz: 200")
+    text = text.replace('"theta_G < -90"', '"theta < -90"')
+    spec = tmp_path / "gait.yaml"
+    spec.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(tmp_path / "g")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "duty_limit = 1.5" in r.stderr and "odr_hz = 200" in r.stderr and "unknown signal 'theta'" in r.stderr
+    assert "3 errors in" in r.stderr
+
+
+def test_empty_spec(tmp_path):
+    spec = tmp_path / "gait.yaml"
+    spec.write_text("# nothing here\n")
+    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(tmp_path / "g")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and f"{spec}:1:1: the spec is empty" in r.stderr
+
+
+@pytest.mark.parametrize("guard,fragment", [
+    ("theta_G < -190", "theta_G ranges over [-180, 180] deg"),
+    ("theta_G > 10 and theta_G < -10", "cannot all hold"),
+    ("abs(omega_G) > 5000", "abs(omega_G)"),
+])
+def test_never_holding_guard_is_a_warning(tmp_path, default_spec_text, guard, fragment):
+    text = default_spec_text.replace('"theta_G < -90"', f'"theta_G < -90 or ({guard})"')
+    # the disjunction keeps the state reachable; add the dead guard on its own too
+    text = text.replace('{to: S3, when: "theta_G < -90 or', f'{{to: S1, when: "{guard}"}}\n          - {{to: S3, when: "theta_G < -90 or')
+    spec = tmp_path / "gait.yaml"
+    spec.write_text(text)
+    out = tmp_path / "gen"
+    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    line, col = pos_of(text, f'"{guard}"')
+    assert f"{spec}:{line}:{col}: warning: gaits.roll.states.S2.transitions[1].when can never hold" in r.stderr
+    assert fragment in r.stderr
+    assert (out / "w2r_gait.h").exists()
