@@ -1,0 +1,61 @@
+"""The guard language: parsing, typing, lowering to native integers."""
+import pytest
+
+from w2r.codegen import guards
+from w2r.codegen.validate import make_signals
+
+SIG = make_signals(None, None, ["rolls"], 40.0)
+MODES = ["stop", "walk", "roll"]
+
+
+def ev(text, **values):
+    base = dict(theta_G=0, omega_G=0, front_deg=0, rear_deg=0, front_reached=False, rear_reached=False,
+                t_state=0, mode=0, rolling_back=False, rolls=0)
+    base.update(values)
+    return guards.evaluate(guards.compile_guard(text, SIG, MODES).tree, base)
+
+
+def test_units_are_lowered():
+    c = guards.compile_guard("theta_G < -30.5 and t_state > 0.25", SIG, MODES)
+    assert "s.theta_G < -3050L" in c.cxx and "s.t_state > 250L" in c.cxx
+    assert c.roundings == ()
+
+
+def test_rounding_is_reported():
+    c = guards.compile_guard("theta_G < -30.123", SIG, MODES)
+    assert c.roundings == ((-30.123, -3012, "deg", 100),)
+
+
+def test_precedence_and_parentheses():
+    assert ev("theta_G < 0 or theta_G > 10 and t_state > 1", theta_G=-100, t_state=0)
+    assert not ev("(theta_G < 0 or theta_G > 10) and t_state > 1", theta_G=-100, t_state=0)
+    assert ev("not rolling_back and abs(omega_G) < 5", omega_G=-400)
+    assert not ev("not rolling_back and abs(omega_G) < 5", omega_G=-600)
+
+
+def test_literal_on_the_left_and_modes():
+    assert ev("-30 > theta_G", theta_G=-3001)
+    assert not ev("-30 > theta_G", theta_G=-3000)
+    assert ev("mode == roll", mode=2) and ev("walk != mode", mode=2)
+    assert ev("rolls >= 3", rolls=3)
+
+
+@pytest.mark.parametrize("text,fragment,offset", [
+    ("theta_G <", "ended where a value was expected", 9),
+    ("theta_G < -30 and", "ended where a value was expected", 17),
+    ("theta_G << 3", "unexpected '<' where a value was expected", 9),
+    ("theta_G < 3 $", "unexpected character '$'", 12),
+    ("omega > 3", "unknown signal 'omega'", 0),
+    ("mode < walk", "modes can only be compared with == or !=", 5),
+    ("theta_G == walk", "'mode' can only be compared with a mode name", 8),
+    ("1 < 2", "comparing two numbers is constant", 2),
+    ("front_reached and 3", "joins conditions", 18),
+    ("abs(front_reached) > 1", "abs() needs a numeric signal", 0),
+    ("(theta_G < 3", "expected ')'", 12),
+    ("__import__ > 1", "unknown signal '__import__'", 0),
+])
+def test_errors_point_into_the_guard(text, fragment, offset):
+    with pytest.raises(guards.GuardError) as exc:
+        guards.compile_guard(text, SIG, MODES)
+    assert fragment in exc.value.message
+    assert exc.value.offset == offset
