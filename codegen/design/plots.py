@@ -1,0 +1,95 @@
+"""Figures: the moment-arm contour (paper Fig. "contour") and sample designs (Fig. "Sample_Designs").
+
+matplotlib is imported lazily with the Agg backend: the figures are files,
+never windows, and the analysis itself must not need matplotlib.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def contour(path, analysis, title="walk2roll leg design"):
+    """Two panels, front and rear leg: r_GP over (theta_G, leg angle).
+
+    In each panel the other leg takes its best angle for every point, so
+    the map shows what this leg can achieve; under the trajectory line the
+    colour is the J1 integrand. The x axis runs from +180 to -180 deg like the paper's, so forward
+    rolling moves to the right. Dark = negative r_GP = helps forward rolling.
+    """
+    plt = _plt()
+    a = analysis
+    th = np.degrees(a.grid.theta)
+    front, rear = np.degrees(a.grid.front), np.degrees(a.grid.rear)
+    tf, tr = a.traj_front_deg[:-1], a.traj_rear_deg[:-1]
+    front_map = a.R.min(axis=2)          # (T, A): rear leg at its best for each front angle
+    rear_map = a.R.min(axis=1)           # (T, Bn): front leg at its best
+    lim = float(np.nanmax(np.abs(a.R)))
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7.2), sharex=True, constrained_layout=True)
+    levels = np.linspace(-lim, lim, 25)
+    for ax, name, legs, m, traj, colour in ((axes[0], "front (+) leg", front, front_map, tf, "black"),
+                                            (axes[1], "rear (-) leg", rear, rear_map, tr, "white")):
+        cs = ax.contourf(th, legs, m.T, levels=levels, cmap="viridis", extend="both")
+        ax.contour(th, legs, m.T, levels=[0.0], colors="red", linewidths=0.8)
+        ax.plot(th, traj, color=colour, lw=2.2, label="idealized trajectory (argmin r_GP)")
+        _states(ax, a.regions, "front" if legs is front else "rear")
+        ax.set_ylabel(f"{name} angle (deg)")
+        ax.set_ylim(legs[0], legs[-1])
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+        cb = fig.colorbar(cs, ax=ax, pad=0.01)
+        cb.set_label("r_GP (mm), red line = 0")
+    axes[1].set_xlim(180, -180)
+    axes[1].set_xticks(np.arange(180, -181, -45))
+    axes[1].set_xlabel("body angle theta_G (deg); forward rolling runs to the right")
+    axes[0].set_title(f"{title}: J1 = {a.J1:.0f} mm rad (mean arm {a.mean_arm:.1f} mm), J2 = {a.J2:.2f} rad")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _states(ax, regions, leg):
+    """Dashed step line of the discretised targets, with region labels."""
+    for reg in regions:
+        target = reg.front_deg if leg == "front" else reg.rear_deg
+        for lo, hi in _spans(reg):
+            ax.plot([hi, lo], [target, target], color="orange", lw=2.0, ls="--")
+            ax.text((lo + hi) / 2, target, reg.name, color="orange", ha="center", va="bottom", fontsize=9,
+                    fontweight="bold")
+        ax.axvline(reg.start_deg, color="orange", lw=0.7, ls=":")
+
+
+def _spans(reg):
+    """(low, high) body-angle intervals a region covers (it may wrap past -180)."""
+    s, e = reg.start_deg, reg.end_deg
+    if s > e:
+        return [(e, s)]
+    return [(-180.0, s), (e, 180.0)]
+
+
+def pareto(path, table, front_idx, bins):
+    """J1 vs J2 of searched designs, coloured by maximum leg radius, lower-bound front marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 5.5), constrained_layout=True)
+    rmax = table["r_max_mm"]
+    cmap = plt.get_cmap("plasma")
+    for k, (lo, hi) in enumerate(zip(bins[:-1], bins[1:])):
+        sel = (rmax >= lo) & (rmax < hi)
+        if sel.any():
+            ax.scatter(table["J2_rad"][sel], table["J1_mm_rad"][sel] / 10.0, s=6, alpha=0.55,
+                       color=cmap(k / max(1, len(bins) - 2)), label=f"max leg radius {lo:.0f}-{hi:.0f} mm ({sel.sum()})")
+    fj2 = table["J2_rad"][front_idx]
+    fj1 = table["J1_mm_rad"][front_idx] / 10.0
+    ax.step(fj2, fj1, where="post", color="black", lw=1.6, label="lower-bound (Pareto) front")
+    ax.scatter(fj2, fj1, s=22, facecolors="none", edgecolors="black")
+    ax.set_xlabel("J2: leg rotation along the idealized trajectory (rad, both legs)")
+    ax.set_ylabel("J1: cumulative moment arm (cm rad)")
+    ax.set_title(f"{len(rmax)} random designs (Algorithm 1); lower is better on both axes")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,57 @@
+"""Leg profile r(phi): keypoints -> spline -> sampled outline.
+
+Convention (docs/design-analysis.md): phi is measured at the joint from the
+body's forward axis j, counter-clockwise (towards +k) positive, with the leg
+closed. A profile point of the front leg sits at
+    r_+ + R(delta_phi + phi) [r(phi), 0]
+in the body frame, which is the second term of the paper's eq. (1) with the
+leg's reference direction along j. The rear leg is the mirror image (y -> -y).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import spline
+
+
+def sample_profile(geometry, n=721):
+    """(phi_deg, r_mm, dr/dphi [mm/rad], d2r/dphi2 [mm/rad^2]) on n samples."""
+    phi_k = np.radians(np.asarray(geometry.phi_deg, dtype=float))
+    r_k = np.asarray(geometry.r_mm, dtype=float)
+    M = spline.fit(phi_k, r_k, tip_flat=(geometry.tip == "flat"))
+    phi = np.linspace(phi_k[0], phi_k[-1], n)
+    r, dr, ddr = spline.evaluate(phi_k, r_k, M, phi)
+    return np.degrees(phi), r, dr, ddr
+
+
+def outline(phi_deg, r):
+    """Profile points relative to the joint, leg closed: (..., n, 2) as (y, z)."""
+    phi = np.radians(phi_deg)
+    return np.stack([r * np.cos(phi), r * np.sin(phi)], axis=-1)
+
+
+def turning_ok(r, dr, ddr, tol=1e-9):
+    """Monotonic tangent direction along the leg (Algorithm 1, last check).
+
+    For a polar curve the signed curvature has the sign of
+    r^2 + 2 r'^2 - r r''; it keeps one sign exactly when the tangent turns
+    monotonically, i.e. the leg has no dent the ground could bridge.
+    Works on batches (..., n) and returns (...) booleans.
+    """
+    k = r**2 + 2 * dr**2 - r * ddr
+    scale = np.max(r, axis=-1, keepdims=True) ** 2
+    return np.all(k >= -tol * scale, axis=-1)
+
+
+def min_distance(points, centre):
+    """Smallest distance from a point (2,) to sampled points (n, 2)."""
+    d = np.asarray(points) - np.asarray(centre)
+    return float(np.sqrt((d**2).sum(axis=-1)).min())
+
+
+def rotate(points, angle_rad):
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    pts = np.asarray(points)
+    return np.stack([c * pts[..., 0] - s * pts[..., 1], s * pts[..., 0] + c * pts[..., 1]], axis=-1)
