@@ -1,0 +1,219 @@
+"""Native build of the unmodified firmware against the Arduino shim.
+
+The firmware sources (``firmware/src/main.cpp``, ``firmware/src/generated/
+*.cpp``, ``firmware/lib/w2r_core/src/*.cpp``) and the shim and models in
+``hil/native/*.cpp`` are compiled with the host g++ into one shared library,
+cached under ``build/hil/<hash>/`` where the hash covers every source and
+header in the include path, the flags and the compiler version: any change
+to the spec (the generated files), a source or a flag gives a new build, and
+an unchanged tree is never rebuilt.
+
+Variants: ``normal`` (-O2) and ``asan`` (AddressSanitizer + UBSan; Python
+must run with libasan preloaded, see :func:`sanitizer_env`).
+"""
+
+import argparse
+import fcntl
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HIL_DIR = Path(__file__).resolve().parent
+NATIVE_DIR = HIL_DIR / "native"
+SKETCH_DIR = NATIVE_DIR / "test_sketch"
+LIB_NAME = "libw2r_hil.so"
+
+CXX = os.environ.get("CXX", "g++")
+COMMON_FLAGS = ["-std=c++11", "-Wall", "-Wextra", "-Werror", "-fPIC"]
+VARIANTS = {
+    "normal": ["-O2"],
+    # -fno-sanitize-recover: undefined behaviour aborts the run, so a test
+    # cannot pass over a report it did not read.
+    "asan": ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
+             "-fno-sanitize-recover=all"],
+}
+
+
+class BuildError(RuntimeError):
+    """The native build failed; str() names what and includes compiler output."""
+
+
+def repo_root():
+    """The checkout holding firmware/ (hil/ sits at its top level)."""
+    env = os.environ.get("W2R_ROOT")
+    return Path(env).resolve() if env else HIL_DIR.parent
+
+
+def cache_root(root=None):
+    env = os.environ.get("W2R_HIL_CACHE")
+    return Path(env) if env else (root or repo_root()) / "build" / "hil"
+
+
+def include_dirs(root):
+    # The shim comes first so <Arduino.h> and <SPI.h> resolve to it.
+    return [NATIVE_DIR, root / "firmware" / "src", root / "firmware" / "src" / "generated",
+            root / "firmware" / "lib" / "w2r_core" / "src"]
+
+
+def firmware_sources(root):
+    fw = root / "firmware"
+    main = fw / "src" / "main.cpp"
+    if not main.is_file():
+        raise BuildError("%s not found: the firmware is not there to build" % main)
+    return ([main] + sorted((fw / "src" / "generated").glob("*.cpp"))
+            + sorted((fw / "lib" / "w2r_core" / "src").glob("*.cpp")))
+
+
+def shim_sources():
+    return sorted(NATIVE_DIR.glob("*.cpp"))
+
+
+def _headers(dirs):
+    out = set()
+    for d in dirs:
+        if d.is_dir():
+            for ext in ("*.h", "*.hpp", "*.inc"):
+                out.update(d.rglob(ext))
+    return sorted(out)
+
+
+def _compiler_id():
+    try:
+        r = subprocess.run([CXX, "--version"], capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError) as e:
+        raise BuildError("cannot run the C++ compiler %r: %s" % (CXX, e)) from None
+    return r.stdout.splitlines()[0] if r.stdout else CXX
+
+
+def build_key(sources, headers, flags, root):
+    h = hashlib.sha256()
+    h.update(_compiler_id().encode())
+    h.update("\0".join(flags).encode())
+    for path in list(sources) + list(headers):
+        try:
+            rel = str(path.relative_to(root))
+        except ValueError:
+            rel = str(path)
+        h.update(b"\0" + rel.encode() + b"\0")
+        h.update(path.read_bytes())
+    return h.hexdigest()[:20]
+
+
+def build(variant="normal", sketch=False, root=None, jobs=None, verbose=False):
+    """Build (or find in the cache) the HIL library; returns its path.
+
+    sketch=True builds the shim self-test sketch instead of the firmware.
+    """
+    if variant not in VARIANTS:
+        raise BuildError("unknown build variant %r (use %s)" % (variant, ", ".join(VARIANTS)))
+    root = Path(root) if root else repo_root()
+    sources = shim_sources() + (sorted(SKETCH_DIR.glob("*.cpp")) if sketch else firmware_sources(root))
+    incs = [NATIVE_DIR, SKETCH_DIR] if sketch else include_dirs(root)
+    flags = COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % d for d in incs]
+    key_flags = COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % _rel(d, root) for d in incs]
+    key = build_key(sources, _headers(incs), key_flags, root)
+    out_dir = cache_root(root) / ("%s-%s%s" % (key, variant, "-sketch" if sketch else ""))
+    lib = out_dir / LIB_NAME
+    if lib.is_file():
+        return lib
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    # One builder per key at a time (parallel test workers share the cache).
+    with open(out_dir.parent / (".lock-" + key), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if lib.is_file():
+            return lib
+        tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=out_dir.parent))
+        try:
+            objs = _compile_all(sources, flags, tmp, jobs or os.cpu_count() or 2, verbose)
+            # -Bsymbolic: each private copy of the library binds to its own
+            # firmware globals even if another copy is loaded in the process.
+            link = [CXX, "-shared", "-Wl,-Bsymbolic", "-o", str(tmp / LIB_NAME)] + [str(o) for o in objs] + VARIANTS[variant]
+            _run(link, "linking the HIL library", verbose)
+            (tmp / "sources.txt").write_text("\n".join(str(s) for s in sources) + "\n")
+            os.replace(tmp, out_dir)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+    return lib
+
+
+def _rel(path, root):
+    try:
+        return str(Path(path).relative_to(root))
+    except ValueError:
+        return str(path)
+
+
+def _compile_all(sources, flags, tmp, jobs, verbose):
+    objs, running = [], []
+    for i, src in enumerate(sources):
+        obj = tmp / ("%02d_%s.o" % (i, src.stem))
+        cmd = [CXX] + flags + ["-c", str(src), "-o", str(obj)]
+        if verbose:
+            print(" ".join(cmd), file=sys.stderr)
+        running.append((src, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                              text=True)))
+        objs.append(obj)
+        if len(running) >= jobs:
+            _wait(running.pop(0))
+    for item in running:
+        _wait(item)
+    return objs
+
+
+def _wait(item):
+    src, proc = item
+    out, _ = proc.communicate()
+    if proc.returncode != 0:
+        raise BuildError("compiling %s failed:\n%s" % (src, out.strip()))
+
+
+def _run(cmd, what, verbose):
+    if verbose:
+        print(" ".join(cmd), file=sys.stderr)
+    r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if r.returncode != 0:
+        raise BuildError("%s failed:\n%s" % (what, r.stdout.strip()))
+
+
+def sanitizer_env(base=None):
+    """Environment for a Python process that loads the asan variant via ctypes.
+
+    The ASan runtime must be the first library loaded, hence LD_PRELOAD;
+    leak checking is off because the interpreter itself never frees some
+    memory, and any report makes the process exit non-zero.
+    """
+    env = dict(os.environ if base is None else base)
+    libs = []
+    for name in ("libasan.so", "libubsan.so"):
+        r = subprocess.run([CXX, "-print-file-name=" + name], capture_output=True, text=True)
+        path = r.stdout.strip()
+        if not path or not os.path.isabs(path):
+            raise BuildError("the compiler has no %s (needed for the sanitizer build)" % name)
+        libs.append(os.path.realpath(path))
+    env["LD_PRELOAD"] = " ".join(libs)
+    env["ASAN_OPTIONS"] = "detect_leaks=0:abort_on_error=0:exitcode=86"
+    env["UBSAN_OPTIONS"] = "print_stacktrace=1:halt_on_error=1:exitcode=87"
+    return env
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Build the HIL library (cached).")
+    ap.add_argument("--variant", choices=sorted(VARIANTS), default="normal")
+    ap.add_argument("--sketch", action="store_true", help="build the shim self-test sketch")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        print(build(args.variant, sketch=args.sketch, verbose=args.verbose))
+    except BuildError as e:
+        print("w2r-hil build: %s" % e, file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

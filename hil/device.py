@@ -1,0 +1,304 @@
+"""Python side of the HIL: loads the native library (ctypes), configures the
+world from the spec, feeds the recording and owns the virtual clock.
+
+    dev = Device(load("hil/recordings/roll.csv"), spec="gait.yaml")
+    dev.setup()
+    dev.run_until(1.0)          # seconds of virtual time
+    frames = dev.read()         # bytes the firmware sent by then
+
+Each Device loads a private copy of the shared library, because the
+firmware keeps its state in globals: two devices in one process must not
+share them.
+"""
+
+import ctypes
+import os
+import shutil
+import tempfile
+
+import numpy as np
+
+from . import build as hilbuild
+
+LEGS = ("front", "rear")
+PINS = 64
+
+
+class HilError(RuntimeError):
+    """The native side refused a configuration or the firmware hung."""
+
+
+class LegConfig(ctypes.Structure):
+    _fields_ = [
+        ("in1_pin", ctypes.c_uint8), ("in2_pin", ctypes.c_uint8), ("pwm_pin", ctypes.c_uint8),
+        ("enc_a_pin", ctypes.c_uint8), ("enc_b_pin", ctypes.c_uint8),
+        ("motor_sign", ctypes.c_int8), ("encoder_sign", ctypes.c_int8),
+        ("counts_per_rev", ctypes.c_int32),
+        ("min_deg", ctypes.c_double), ("max_deg", ctypes.c_double), ("initial_deg", ctypes.c_double),
+        ("stall_torque_nm", ctypes.c_double), ("no_load_dps", ctypes.c_double),
+        ("rated_v", ctypes.c_double), ("gear_ratio", ctypes.c_double), ("motors", ctypes.c_double),
+        ("leg_inertia", ctypes.c_double), ("rotor_inertia", ctypes.c_double),
+        ("viscous", ctypes.c_double), ("coulomb", ctypes.c_double),
+        ("stop_stiffness", ctypes.c_double), ("stop_damping", ctypes.c_double),
+    ]
+
+
+class Config(ctypes.Structure):
+    _fields_ = [
+        ("size", ctypes.c_uint32), ("step_us", ctypes.c_uint32), ("baud", ctypes.c_uint32),
+        ("tx_ring", ctypes.c_uint32), ("rx_ring", ctypes.c_uint32),
+        ("battery_v", ctypes.c_double), ("pwm_pins_mask", ctypes.c_uint64),
+        ("stby_pin", ctypes.c_uint8), ("imu_cs_pin", ctypes.c_uint8),
+        ("imu_int_pin", ctypes.c_uint8), ("imu_who_am_i", ctypes.c_uint8),
+        ("recording_loop", ctypes.c_int32), ("spin_calls", ctypes.c_uint32),
+        ("max_loop_us", ctypes.c_uint64),
+        ("legs", LegConfig * 2),
+    ]
+
+
+class LegState(ctypes.Structure):
+    _fields_ = [
+        ("angle_deg", ctypes.c_double), ("rate_dps", ctypes.c_double), ("duty", ctypes.c_double),
+        ("torque_nm", ctypes.c_double), ("counts", ctypes.c_int32), ("edges", ctypes.c_int32),
+        ("drive", ctypes.c_int32), ("min_seen_deg", ctypes.c_double), ("max_seen_deg", ctypes.c_double),
+    ]
+
+
+class SerialStats(ctypes.Structure):
+    _fields_ = [
+        ("tx_bytes", ctypes.c_uint64), ("rx_bytes", ctypes.c_uint64),
+        ("tx_overflows", ctypes.c_uint64), ("rx_overruns", ctypes.c_uint64),
+        ("baud", ctypes.c_uint32), ("tx_ring_max", ctypes.c_uint32),
+        ("writes_before_begin", ctypes.c_uint64),
+    ]
+
+
+class ImuState(ctypes.Structure):
+    _fields_ = [
+        ("ctrl1_xl", ctypes.c_uint8), ("ctrl2_g", ctypes.c_uint8), ("ctrl3_c", ctypes.c_uint8),
+        ("int1_ctrl", ctypes.c_uint8),
+        ("odr_xl_hz", ctypes.c_double), ("odr_g_hz", ctypes.c_double),
+        ("accel_fs_g", ctypes.c_double), ("gyro_fs_dps", ctypes.c_double),
+        ("xl_samples", ctypes.c_uint64), ("g_samples", ctypes.c_uint64),
+        ("xl_overwritten", ctypes.c_uint64), ("g_overwritten", ctypes.c_uint64),
+        ("spi_bytes", ctypes.c_uint64), ("spi_errors", ctypes.c_uint64),
+        ("who_am_i_reads", ctypes.c_uint64), ("int1_level", ctypes.c_int32),
+        ("raw", ctypes.c_int16 * 6),
+    ]
+
+
+class ClockState(ctypes.Structure):
+    _fields_ = [
+        ("now_us", ctypes.c_uint64), ("loop_calls", ctypes.c_uint64), ("isr_calls", ctypes.c_uint64),
+        ("isr_deferred", ctypes.c_uint64), ("spin_us", ctypes.c_uint64),
+        ("interrupts_enabled", ctypes.c_int32), ("recording_ended", ctypes.c_int32),
+    ]
+
+
+DRIVES = ("coast", "forward", "reverse", "brake", "standby")
+
+# Leg plant defaults, used where the spec's optional `plant:` section is
+# silent. Output-shaft figures for the prototype's micro gearmotors (two per
+# leg): a 6 V N20-class motor with a ~350:1 gearbox (9818 counts per output
+# turn = 4 x 7 pulses x 350.6). Typical catalogue values for that class; they
+# are a plausible plant for closing the loop, not a measured identification.
+PLANT_DEFAULTS = {
+    "rated_v": 6.0,              # V at which stall torque / no-load speed are quoted
+    "stall_torque_nm": 0.35,     # per motor, output shaft (about 3.5 kg cm)
+    "no_load_rpm": 60.0,         # output shaft: 360 deg/s at 6 V
+    "gear_ratio": 350.0,
+    "leg_inertia_kgm2": 3.0e-5,  # ~25 g leg, 35 mm from the hinge
+    "rotor_inertia_kgm2": 9.0e-9,  # per motor, motor side: x ratio^2 dominates (~20 ms time constant)
+    "viscous_nms": 1.0e-3,       # gearbox viscous loss, output side
+    "friction_nm": 0.02,         # gearbox Coulomb friction and breakaway
+    "stop_stiffness_nm_per_rad": 100.0,  # ~0.3 deg into a stop at full drive
+    "stop_damping_nms": 1.0,     # about critical for the stop spring
+}
+
+TX_RING = 63    # megaAVR core: SERIAL_TX_BUFFER_SIZE 64, one slot kept free
+RX_RING = 63
+
+
+def config_from_spec(model, step_us=25, loop=False, plant=None, initial_deg=(0.0, 0.0)):
+    """HilConfig for a validated w2r.codegen model (pins, rates, plant)."""
+    from w2r.codegen.board import BOARDS
+    p = dict(PLANT_DEFAULTS)
+    p.update({k: v for k, v in (model.plant or {}).items() if v is not None})
+    p.update(plant or {})
+    board = BOARDS[model.robot.get("board", "uno_wifi_rev2")]
+    cfg = Config()
+    cfg.size = ctypes.sizeof(Config)
+    cfg.step_us = step_us
+    cfg.baud = model.telemetry.baud
+    cfg.tx_ring, cfg.rx_ring = TX_RING, RX_RING
+    cfg.battery_v = float(model.robot["battery_v"])
+    cfg.pwm_pins_mask = sum(1 << pin for pin in board.pwm_pins)
+    cfg.stby_pin = model.driver["standby_pin"]
+    cfg.imu_cs_pin = model.imu.cs_pin
+    cfg.imu_int_pin = model.imu.int_pin
+    cfg.imu_who_am_i = model.imu.who_am_i
+    cfg.recording_loop = 1 if loop else 0
+    cfg.spin_calls = 20000
+    cfg.max_loop_us = 2000000
+    motors = float(model.robot.get("motors_per_leg", 1))
+    for i, leg in enumerate(model.legs):
+        c = cfg.legs[i]
+        c.in1_pin, c.in2_pin, c.pwm_pin = leg.in1_pin, leg.in2_pin, leg.pwm_pin
+        c.enc_a_pin, c.enc_b_pin = leg.enc_a_pin, leg.enc_b_pin
+        # The encoder sits on the motor, so its sense follows the motor's
+        # mounting: counts rise with forward drive.
+        c.motor_sign = c.encoder_sign = leg.direction
+        c.counts_per_rev = leg.counts_per_rev
+        c.min_deg, c.max_deg = float(leg.range_deg[0]), float(leg.range_deg[1])
+        c.initial_deg = float(initial_deg[i])
+        c.stall_torque_nm = p["stall_torque_nm"]
+        c.no_load_dps = p["no_load_rpm"] * 6.0
+        c.rated_v = p["rated_v"]
+        c.gear_ratio = p["gear_ratio"]
+        c.motors = motors
+        c.leg_inertia = p["leg_inertia_kgm2"]
+        c.rotor_inertia = p["rotor_inertia_kgm2"]
+        c.viscous = p["viscous_nms"]
+        c.coulomb = p["friction_nm"]
+        c.stop_stiffness = p["stop_stiffness_nm_per_rad"]
+        c.stop_damping = p["stop_damping_nms"]
+    return cfg
+
+
+def _bind(lib):
+    u64, i64, c_int = ctypes.c_uint64, ctypes.c_int64, ctypes.c_int
+    sig = {
+        "hil_init": (c_int, [ctypes.POINTER(Config)]),
+        "hil_set_recording": (c_int, [ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double), u64]),
+        "hil_setup": (c_int, []),
+        "hil_run_until": (c_int, [u64]),
+        "hil_error": (ctypes.c_char_p, []),
+        "hil_serial_write": (u64, [ctypes.c_char_p, u64]),
+        "hil_serial_read": (u64, [ctypes.c_char_p, u64]),
+        "hil_clock_state": (None, [ctypes.POINTER(ClockState)]),
+        "hil_leg_state": (None, [c_int, ctypes.POINTER(LegState)]),
+        "hil_serial_stats": (None, [ctypes.POINTER(SerialStats)]),
+        "hil_imu_state": (None, [ctypes.POINTER(ImuState)]),
+        "hil_pin_level": (c_int, [c_int]),
+        "hil_pin_mode": (c_int, [c_int]),
+        "hil_pin_pwm": (c_int, [c_int]),
+        "hil_recording_end_s": (ctypes.c_double, []),
+        "hil_fault_imu_absent": (None, [c_int]),
+        "hil_fault_imu_freeze": (None, [i64]),
+        "hil_fault_encoder_stuck": (None, [c_int, i64]),
+        "hil_set_input": (None, [c_int, c_int]),
+    }
+    for name, (res, args) in sig.items():
+        fn = getattr(lib, name)
+        fn.restype = res
+        fn.argtypes = args
+
+
+def _struct_dict(s):
+    out = {}
+    for name, _ in s._fields_:
+        v = getattr(s, name)
+        out[name] = list(v) if isinstance(v, ctypes.Array) else v
+    return out
+
+
+class Device:
+    """One emulated robot: firmware + models, driven in virtual time."""
+
+    def __init__(self, recording, config, lib_path):
+        self._tmpdir = tempfile.mkdtemp(prefix="w2r-hil-")
+        private = os.path.join(self._tmpdir, os.path.basename(lib_path))
+        shutil.copyfile(lib_path, private)
+        try:
+            self.lib = ctypes.CDLL(private, mode=os.RTLD_NOW | os.RTLD_LOCAL)
+        finally:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+        _bind(self.lib)
+        self.config = config
+        self.recording = recording
+        self._check(self.lib.hil_init(ctypes.byref(config)))
+        t = np.ascontiguousarray(recording.t, dtype=np.float64)
+        v = np.ascontiguousarray(recording.data, dtype=np.float64)
+        self._t, self._v = t, v  # the library copies, but keep them for the call
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._check(self.lib.hil_set_recording(t.ctypes.data_as(dp), v.ctypes.data_as(dp), len(t)))
+        self.end_s = float(self.lib.hil_recording_end_s())
+        self.loop = bool(config.recording_loop)
+
+    @classmethod
+    def from_spec(cls, recording, model, variant="normal", sketch=False, loop=False, step_us=25,
+                  plant=None):
+        lib = hilbuild.build(variant, sketch=sketch)
+        return cls(recording, config_from_spec(model, step_us=step_us, loop=loop, plant=plant), str(lib))
+
+    def _check(self, rc):
+        if rc != 0:
+            raise HilError(self.lib.hil_error().decode(errors="replace"))
+
+    # -- time
+    def setup(self):
+        self._check(self.lib.hil_setup())
+
+    def run_until(self, t_s):
+        self._check(self.lib.hil_run_until(int(round(t_s * 1e6))))
+
+    def run_until_us(self, t_us):
+        self._check(self.lib.hil_run_until(int(t_us)))
+
+    @property
+    def now_us(self):
+        return self.clock()["now_us"]
+
+    # -- serial
+    def write(self, data):
+        return self.lib.hil_serial_write(bytes(data), len(data))
+
+    def read(self, max_bytes=1 << 20):
+        buf = ctypes.create_string_buffer(max_bytes)
+        n = self.lib.hil_serial_read(buf, max_bytes)
+        return buf.raw[:n]
+
+    # -- introspection
+    def clock(self):
+        s = ClockState()
+        self.lib.hil_clock_state(ctypes.byref(s))
+        return _struct_dict(s)
+
+    def leg(self, index):
+        s = LegState()
+        self.lib.hil_leg_state(index, ctypes.byref(s))
+        d = _struct_dict(s)
+        d["drive"] = DRIVES[s.drive]
+        return d
+
+    def serial_stats(self):
+        s = SerialStats()
+        self.lib.hil_serial_stats(ctypes.byref(s))
+        return _struct_dict(s)
+
+    def imu(self):
+        s = ImuState()
+        self.lib.hil_imu_state(ctypes.byref(s))
+        return _struct_dict(s)
+
+    def pin(self, pin):
+        return {"level": self.lib.hil_pin_level(pin), "mode": self.lib.hil_pin_mode(pin),
+                "pwm": self.lib.hil_pin_pwm(pin)}
+
+    def symbol(self, ctype, name):
+        """A global of the firmware / sketch (extern "C" name) as a ctypes object."""
+        return ctype.in_dll(self.lib, name)
+
+    # -- faults
+    def fault_imu_absent(self, byte=0xFF):
+        self.lib.hil_fault_imu_absent(-1 if byte is None else byte)
+
+    def fault_imu_freeze(self, t_s):
+        self.lib.hil_fault_imu_freeze(-1 if t_s is None else int(round(t_s * 1e6)))
+
+    def fault_encoder_stuck(self, leg, t_s):
+        idx = LEGS.index(leg) if isinstance(leg, str) else leg
+        self.lib.hil_fault_encoder_stuck(idx, -1 if t_s is None else int(round(t_s * 1e6)))
+
+    def set_input(self, pin, level):
+        self.lib.hil_set_input(pin, 1 if level else 0)

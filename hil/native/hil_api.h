@@ -1,0 +1,132 @@
+/* C API of the HIL harness, loaded by Python through ctypes (hil/device.py
+ * mirrors these structs field by field; HilConfig.size catches a mismatch).
+ *
+ * One harness per loaded library: the firmware keeps its state in globals,
+ * so Python loads a private copy of the shared library per emulated device.
+ * Time is virtual (microseconds) and advances only inside hil_setup,
+ * hil_run_until and hil_serial_flush-like calls the firmware makes.
+ */
+#ifndef W2R_HIL_API_H
+#define W2R_HIL_API_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define HIL_LEGS 2
+#define HIL_PINS 64
+
+typedef struct {
+    uint8_t in1_pin, in2_pin, pwm_pin, enc_a_pin, enc_b_pin;
+    int8_t motor_sign;      /* +1: IN1 high / IN2 low (forward) opens the leg */
+    int8_t encoder_sign;    /* +1: counts rise as the leg opens */
+    int32_t counts_per_rev; /* 4x quadrature counts per output revolution */
+    double min_deg, max_deg;        /* mechanical stops */
+    double initial_deg;             /* leg angle at power-up (encoder reads 0 there) */
+    double stall_torque_nm;         /* per motor, output shaft, at rated_v */
+    double no_load_dps;             /* output shaft, at rated_v */
+    double rated_v;
+    double gear_ratio;              /* reflects rotor inertia to the output */
+    double motors;                  /* motors in parallel on this channel */
+    double leg_inertia;             /* kg m^2 about the hinge */
+    double rotor_inertia;           /* kg m^2 per motor, motor side */
+    double viscous;                 /* N m s / rad at the output */
+    double coulomb;                 /* N m at the output (also breakaway) */
+    double stop_stiffness;          /* N m / rad beyond a stop */
+    double stop_damping;            /* N m s / rad while pressing into a stop */
+} HilLegConfig;
+
+typedef struct {
+    uint32_t size;                  /* sizeof(HilConfig) as the caller sees it */
+    uint32_t step_us;               /* fixed world step, 20..50 */
+    uint32_t baud;                  /* used until the firmware calls Serial.begin */
+    uint32_t tx_ring;               /* usable TX ring bytes (megaAVR: 63) */
+    uint32_t rx_ring;               /* usable RX ring bytes (megaAVR: 63) */
+    double battery_v;
+    uint64_t pwm_pins_mask;         /* pins with hardware PWM (others threshold at 128) */
+    uint8_t stby_pin, imu_cs_pin, imu_int_pin, imu_who_am_i;
+    int32_t recording_loop;         /* 1: the recording repeats */
+    uint32_t spin_calls;            /* shim calls in one loop() before the clock creeps */
+    uint64_t max_loop_us;           /* one loop()/setup() call may take this much virtual time */
+    HilLegConfig legs[HIL_LEGS];
+} HilConfig;
+
+typedef struct {
+    double angle_deg, rate_dps;
+    double duty;            /* signed effective duty on the motor, -1..1 (+ = forward) */
+    double torque_nm;       /* motor torque at the output this step */
+    int32_t counts;         /* quadrature position emitted on the pins */
+    int32_t edges;          /* edges emitted so far */
+    int32_t drive;          /* 0 coast, 1 forward, 2 reverse, 3 brake, 4 standby */
+    double min_seen_deg, max_seen_deg;
+} HilLegState;
+
+typedef struct {
+    uint64_t tx_bytes, rx_bytes;    /* bytes that crossed the wire */
+    uint64_t tx_overflows;          /* firmware writes dropped: TX ring full */
+    uint64_t rx_overruns;           /* host bytes dropped: RX ring full */
+    uint32_t baud;                  /* as set by Serial.begin (0: never) */
+    uint32_t tx_ring_max;           /* highest TX ring fill seen */
+    uint64_t writes_before_begin;
+} HilSerialStats;
+
+typedef struct {
+    uint8_t ctrl1_xl, ctrl2_g, ctrl3_c, int1_ctrl;
+    double odr_xl_hz, odr_g_hz;
+    double accel_fs_g, gyro_fs_dps;
+    uint64_t xl_samples, g_samples;  /* samples latched into the output registers */
+    uint64_t xl_overwritten, g_overwritten; /* new sample while the previous was unread */
+    uint64_t spi_bytes, spi_errors;  /* errors: bad SPI mode / clock, transfer without CS */
+    uint64_t who_am_i_reads;
+    int32_t int1_level;
+    int16_t raw[6];                  /* output registers: gx gy gz ax ay az */
+} HilImuState;
+
+typedef struct {
+    uint64_t now_us;
+    uint64_t loop_calls;
+    uint64_t isr_calls;
+    uint64_t isr_deferred;           /* edges that found interrupts disabled */
+    uint64_t spin_us;                /* virtual time added by the spin guard */
+    int32_t interrupts_enabled;
+    int32_t recording_ended;
+} HilClockState;
+
+/* Lifecycle: init (config), recording, setup, then run_until repeatedly.
+ * Functions returning int give 0 on success, -1 with hil_error() set. */
+int hil_init(const HilConfig* cfg);
+int hil_set_recording(const double* t_s, const double* values6, uint64_t n);
+int hil_setup(void);
+int hil_run_until(uint64_t t_us);
+const char* hil_error(void);
+
+/* Serial link: host -> firmware bytes enter at the baud rate; firmware ->
+ * host bytes are those that have left the TX ring by now. */
+uint64_t hil_serial_write(const uint8_t* data, uint64_t n);
+uint64_t hil_serial_read(uint8_t* buf, uint64_t max);
+
+/* Introspection for tests and the CLI. */
+void hil_clock_state(HilClockState* out);
+void hil_leg_state(int leg, HilLegState* out);
+void hil_serial_stats(HilSerialStats* out);
+void hil_imu_state(HilImuState* out);
+int hil_pin_level(int pin);          /* what digitalRead would return */
+int hil_pin_mode(int pin);           /* -1 never set, else INPUT/OUTPUT/INPUT_PULLUP */
+int hil_pin_pwm(int pin);            /* last analogWrite value, -1 digital */
+double hil_recording_end_s(void);
+
+/* Faults: absent_byte -1 restores a present IMU, else every SPI read returns
+ * it (0xFF floating, 0x00 shorted); t_us < 0 clears a timed fault. */
+void hil_fault_imu_absent(int absent_byte);
+void hil_fault_imu_freeze(int64_t t_us);
+void hil_fault_encoder_stuck(int leg, int64_t t_us);
+void hil_set_input(int pin, int level);   /* drive a spare input pin (tests) */
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,50 @@
+// One leg: TB6612FNG channel -> DC gearmotor(s) -> leg with hard stops,
+// plus the 4x quadrature encoder on the motor.
+#ifndef W2R_HIL_LEG_PLANT_H
+#define W2R_HIL_LEG_PLANT_H
+
+#include <stdint.h>
+
+#include "hil_api.h"
+
+namespace w2rhil {
+
+enum Drive { DRIVE_COAST = 0, DRIVE_FORWARD = 1, DRIVE_REVERSE = 2, DRIVE_BRAKE = 3, DRIVE_STANDBY = 4 };
+
+// The driver's inputs as the pins show them.
+struct DriverInputs {
+    bool stby, in1, in2;
+    double pwm;  // 0..1, the PWM pin's duty
+};
+
+class LegPlant {
+public:
+    void configure(const HilLegConfig& c, double battery_v);
+    // Integrate one step; returns the quadrature position the mechanics
+    // now correspond to (the encoder model turns it into edges).
+    void step(const DriverInputs& in, double dt_s);
+    int32_t target_counts() const;
+
+    HilLegConfig cfg;
+    double battery_v = 7.4;
+    double angle = 0.0, rate = 0.0;   // rad, rad/s (leg, + = opening)
+    double duty = 0.0, torque = 0.0;
+    int drive = DRIVE_STANDBY;
+    double min_seen = 0.0, max_seen = 0.0;  // rad
+
+    // Encoder emitted state.
+    int32_t counts = 0;
+    int32_t edges = 0;
+    int64_t stuck_at_us = -1;
+};
+
+// Quadrature levels (A, B) for a count; A leads B when counting up.
+inline void quadrature(int32_t c, bool* a, bool* b) {
+    const int phase = ((c % 4) + 4) % 4;
+    *a = phase == 1 || phase == 2;
+    *b = phase == 2 || phase == 3;
+}
+
+}  // namespace w2rhil
+
+#endif

@@ -1,0 +1,101 @@
+// LSM6DS3 / LSM6DS3TR-C register model over SPI, fed by an IMU recording.
+#ifndef W2R_HIL_LSM6DS3_H
+#define W2R_HIL_LSM6DS3_H
+
+#include <stdint.h>
+
+#include <vector>
+
+namespace w2rhil {
+
+// Register addresses (datasheet DocID026899, section 9).
+enum {
+    REG_INT1_CTRL = 0x0D,
+    REG_WHO_AM_I = 0x0F,
+    REG_CTRL1_XL = 0x10,
+    REG_CTRL2_G = 0x11,
+    REG_CTRL3_C = 0x12,
+    REG_STATUS = 0x1E,
+    REG_OUT_TEMP_L = 0x20,
+    REG_OUTX_L_G = 0x22,
+    REG_OUTX_L_XL = 0x28,
+    REG_OUTZ_H_XL = 0x2D
+};
+
+// Linear interpolation of a recording on its own timeline; times in seconds
+// from the recording's first sample.
+class Recording {
+public:
+    void set(const double* t, const double* v6, uint64_t n, bool loop);
+    bool empty() const { return t_.empty(); }
+    double end_s() const { return t_.empty() ? 0.0 : t_.back() - t_.front(); }
+    // False once past the end (and not looping).
+    bool at(double ts, double out[6]) const;
+
+private:
+    std::vector<double> t_, v_;
+    bool loop_ = false;
+    double period_ = 0.0;
+    mutable uint64_t hint_ = 0;  // last segment: sample times only grow
+};
+
+class Lsm6ds3 {
+public:
+    void configure(uint8_t who_am_i) { who_am_i_ = who_am_i; reset(); }
+    void reset();
+    void set_recording(const Recording* rec) { rec_ = rec; }
+
+    // SPI: select() on CS falling, deselect() on rising, byte() per transfer.
+    void select();
+    void deselect();
+    uint8_t byte(uint8_t mosi);
+    bool selected() const { return selected_; }
+
+    // Latch every sample whose time is <= now; returns the INT1 level.
+    void update(uint64_t now_us);
+    bool int1() const;
+
+    // Faults.
+    int absent_byte = -1;        // >= 0: every read returns this byte
+    int64_t freeze_at_us = -1;   // >= 0: no new samples after this time
+
+    // Introspection.
+    uint8_t reg(uint8_t a) const { return regs_[a & 0x7F]; }
+    double odr_hz(bool gyro) const;
+    double accel_fs_g() const;
+    double gyro_fs_dps() const;
+    uint64_t xl_samples = 0, g_samples = 0, xl_overwritten = 0, g_overwritten = 0;
+    uint64_t spi_bytes = 0, who_am_i_reads = 0;
+    bool recording_ended = false;
+
+private:
+    struct Stream {            // one sensor's sample clock
+        uint32_t odr10 = 0;     // output data rate x 10 (0: power-down)
+        uint64_t next_k = 0;    // index of the next sample on the k / odr grid
+    };
+    void write_reg(uint8_t a, uint8_t v);
+    uint8_t read_reg(uint8_t a);
+    void set_odr(Stream& s, uint8_t code, uint64_t now_us);
+    bool due(const Stream& s, uint64_t now_us, uint64_t* t_us) const;
+    void latch(bool gyro, const double v[6]);
+    void apply_pending(bool gyro);
+
+    uint8_t regs_[128] = {0};
+    uint8_t who_am_i_ = 0x69;
+    const Recording* rec_ = nullptr;
+    Stream xl_, g_;
+    uint64_t now_us_ = 0;
+    bool selected_ = false;
+    int index_ = 0;             // byte index within the transaction
+    uint8_t addr_ = 0;
+    bool reading_ = false;
+    // Block data update: an output pair is frozen between reading its low
+    // and its high byte; a sample arriving meanwhile waits here.
+    bool locked_[2] = {false, false};
+    bool pending_[2] = {false, false};
+    int16_t pending_raw_[2][3] = {{0, 0, 0}, {0, 0, 0}};
+};
+
+}  // namespace w2rhil
+
+#endif

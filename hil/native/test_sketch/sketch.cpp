@@ -1,0 +1,137 @@
+// Shim self-test sketch: a minimal "firmware" that exercises the Arduino
+// shim the way the real one does (SPI IMU driver polled on STATUS_REG,
+// 4x quadrature ISRs, TB6612FNG outputs, serial echo). Tests read and set
+// its state through the extern "C" globals below (ctypes in_dll). Pins are
+// gait.yaml's defaults.
+#include <Arduino.h>
+#include <SPI.h>
+
+namespace {
+const uint8_t STBY = 6, CS = 30, INT1 = 31;
+const uint8_t IN1[2] = {5, 7}, IN2[2] = {4, 8}, PWM[2] = {3, 9};
+const uint8_t ENC_A[2] = {10, 13}, ENC_B[2] = {11, 12};
+volatile uint8_t phase[2];
+}  // namespace
+
+extern "C" {
+uint8_t sk_who_am_i;
+uint32_t sk_samples;          // complete gyro+accel samples read
+uint32_t sk_int_samples;      // of which the INT1 pin announced
+int16_t sk_raw[6];            // gx gy gz ax ay az as read
+uint32_t sk_last_sample_us;
+volatile int32_t sk_counts[2];
+volatile int32_t sk_illegal[2];
+int16_t sk_duty[2];           // set by tests: -255..255
+uint8_t sk_ctrl1_xl = 0x58;   // 208 Hz, 4 g (as gait.yaml)
+uint8_t sk_ctrl2_g = 0x58;    // 208 Hz, 1000 dps
+uint8_t sk_reconfigure;       // set to 1 by a test: rewrite CTRL1/CTRL2
+uint32_t sk_echoed;
+uint16_t sk_blast;            // write this many bytes at once, ignoring room
+uint8_t sk_irq_off;           // leave loop() with interrupts disabled
+uint8_t sk_hang;              // spin on micros() forever (hang detection)
+uint8_t sk_stop_mode;         // 0: drive sk_duty, 1: standby low, 2: short brake
+}
+
+static uint8_t read_reg(uint8_t a) {
+    SPI.beginTransaction(SPISettings(8000000, MSBFIRST, SPI_MODE0));
+    digitalWrite(CS, LOW);
+    SPI.transfer(0x80 | a);
+    const uint8_t v = SPI.transfer(0);
+    digitalWrite(CS, HIGH);
+    SPI.endTransaction();
+    return v;
+}
+
+static void write_reg(uint8_t a, uint8_t v) {
+    SPI.beginTransaction(SPISettings(8000000, MSBFIRST, SPI_MODE0));
+    digitalWrite(CS, LOW);
+    SPI.transfer(a);
+    SPI.transfer(v);
+    digitalWrite(CS, HIGH);
+    SPI.endTransaction();
+}
+
+static uint8_t phase_of(uint8_t pin_a, uint8_t pin_b) {
+    const bool a = digitalRead(pin_a), b = digitalRead(pin_b);
+    return a ? (b ? 2 : 1) : (b ? 3 : 0);
+}
+
+static void decode(int leg) {
+    const uint8_t now = phase_of(ENC_A[leg], ENC_B[leg]);
+    const uint8_t d = (now - phase[leg]) & 3;
+    if (d == 1) ++sk_counts[leg];
+    else if (d == 3) --sk_counts[leg];
+    else if (d == 2) ++sk_illegal[leg];
+    phase[leg] = now;
+}
+
+static void isr_front() { decode(0); }
+static void isr_rear() { decode(1); }
+
+void setup() {
+    Serial.begin(115200);
+    pinMode(CS, OUTPUT);
+    digitalWrite(CS, HIGH);
+    pinMode(INT1, INPUT);
+    SPI.begin();
+    sk_who_am_i = read_reg(0x0F);
+    write_reg(0x12, 0x44);  // BDU | IF_INC
+    write_reg(0x10, sk_ctrl1_xl);
+    write_reg(0x11, sk_ctrl2_g);
+    write_reg(0x0D, 0x03);  // INT1: accel + gyro data-ready
+    pinMode(STBY, OUTPUT);
+    digitalWrite(STBY, HIGH);
+    for (int i = 0; i < 2; ++i) {
+        pinMode(IN1[i], OUTPUT);
+        pinMode(IN2[i], OUTPUT);
+        pinMode(ENC_A[i], INPUT);
+        pinMode(ENC_B[i], INPUT);
+        phase[i] = phase_of(ENC_A[i], ENC_B[i]);
+    }
+    attachInterrupt(digitalPinToInterrupt(ENC_A[0]), isr_front, CHANGE);
+    attachInterrupt(digitalPinToInterrupt(ENC_B[0]), isr_front, CHANGE);
+    attachInterrupt(digitalPinToInterrupt(ENC_A[1]), isr_rear, CHANGE);
+    attachInterrupt(digitalPinToInterrupt(ENC_B[1]), isr_rear, CHANGE);
+}
+
+void loop() {
+    if (!sk_irq_off) interrupts();
+    while (sk_hang) micros();
+    for (; sk_blast > 0; --sk_blast) Serial.write(static_cast<uint8_t>('x'));
+    while (Serial.available() > 0 && Serial.availableForWrite() > 0) {
+        Serial.write(static_cast<uint8_t>(Serial.read()));
+        ++sk_echoed;
+    }
+    if (sk_reconfigure) {
+        sk_reconfigure = 0;
+        write_reg(0x10, sk_ctrl1_xl);
+        write_reg(0x11, sk_ctrl2_g);
+    }
+    const bool announced = digitalRead(INT1) == HIGH;
+    if ((read_reg(0x1E) & 0x03) == 0x03) {
+        uint8_t b[12];
+        SPI.beginTransaction(SPISettings(8000000, MSBFIRST, SPI_MODE0));
+        digitalWrite(CS, LOW);
+        SPI.transfer(0x80 | 0x22);  // burst: gyro xyz then accel xyz
+        for (int i = 0; i < 12; ++i) b[i] = SPI.transfer(0);
+        digitalWrite(CS, HIGH);
+        SPI.endTransaction();
+        for (int i = 0; i < 6; ++i) sk_raw[i] = static_cast<int16_t>(b[2 * i] | (b[2 * i + 1] << 8));
+        ++sk_samples;
+        if (announced) ++sk_int_samples;
+        sk_last_sample_us = micros();
+    }
+    digitalWrite(STBY, sk_stop_mode == 1 ? LOW : HIGH);
+    for (int i = 0; i < 2; ++i) {
+        const int d = sk_duty[i];
+        if (sk_stop_mode == 2) {
+            digitalWrite(IN1[i], HIGH);
+            digitalWrite(IN2[i], HIGH);
+            continue;
+        }
+        digitalWrite(IN1[i], d > 0 ? HIGH : LOW);
+        digitalWrite(IN2[i], d < 0 ? HIGH : LOW);
+        analogWrite(PWM[i], d < 0 ? -d : d);
+    }
+    if (sk_irq_off) noInterrupts();
+}
