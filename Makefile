@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 codegen: $(STAMP)
-	$(BIN)/w2r-codegen gait.yaml
+	$(BIN)/w2r-codegen gait.yaml --diagram docs/control-diagram.mmd
 
 demo: $(STAMP)
 	$(BIN)/w2r-codegen gait.yaml

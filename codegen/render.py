@@ -72,6 +72,7 @@ def build_context(model: Model) -> tuple:
         for op, c in s.entry:
             actions.append(dict(op=op.upper(), counter=c.upper()))
         states.append(dict(name=s.name, mode=s.mode, target_counts=tc, target_cdeg=tcd,
+                           target_deg=["hold" if t is None else f"{t:g}" for t in s.targets],
                            first_transition=first_t, n_transitions=len(s.transitions),
                            first_action=first_a, n_actions=len(s.entry)))
     fa, fsa = _axis(imu.forward)
@@ -113,8 +114,16 @@ def build_context(model: Model) -> tuple:
     return ctx, rnd.items
 
 
+# Context entries that only label the output (guard source text, targets as
+# written): rewording or reformatting them leaves the firmware unchanged.
+DISPLAY_ONLY = {"transitions": ("when",), "states": ("target_deg",)}
+
+
 def spec_hash(ctx: dict) -> int:
-    canon = json.dumps(ctx, sort_keys=True, separators=(",", ":"), default=str)
+    behaviour = dict(ctx)
+    for key, fields in DISPLAY_ONLY.items():
+        behaviour[key] = [{k: v for k, v in item.items() if k not in fields} for item in ctx[key]]
+    canon = json.dumps(behaviour, sort_keys=True, separators=(",", ":"), default=str)
     return int.from_bytes(hashlib.sha256(canon.encode()).digest()[:4], "big")
 
 

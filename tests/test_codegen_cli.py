@@ -72,6 +72,7 @@ def test_hash_ignores_comments_and_formatting(tmp_path, default_spec_text):
     spec = tmp_path / "gait.yaml"
     reformatted = "# a new comment\n" + default_spec_text.replace("  mass_kg: 0.373 ", "  mass_kg:    0.3730 ")
     reformatted = reformatted.replace("  front: {kp: 0.16,", "  front: {kp: 1.6e-1,")
+    reformatted = reformatted.replace('"theta_G < -90"', '"theta_G<-90.0"')
     spec.write_text(reformatted)
     assert load_spec(str(spec)).spec_hash == load_spec(SPEC).spec_hash
 
@@ -114,3 +115,10 @@ def test_missing_spec_file(tmp_path):
     r = run_cli(str(tmp_path / "nope.yaml"), "-o", str(tmp_path / "gen"))
     assert r.returncode == 2 and "no such spec file" in r.stderr
     assert not (tmp_path / "gen").exists()
+
+
+def test_committed_diagram_is_fresh():
+    from w2r.codegen.render import render_diagram
+    _, _, ctx = render_all(load_spec(SPEC), "gait.yaml")
+    with open(os.path.join(ROOT, "docs", "control-diagram.mmd"), encoding="utf-8") as fh:
+        assert fh.read() == render_diagram(ctx), "run: w2r-codegen gait.yaml --diagram docs/control-diagram.mmd"
