@@ -1,0 +1,85 @@
+"""The serial link: opening a port with a clear sentence for every way it
+fails, and reading/writing with "the device is gone" as one exception."""
+from __future__ import annotations
+
+import errno
+import os
+
+from .errors import HostError
+
+
+class LinkLost(Exception):
+    """The open port stopped working (device unplugged, reset, HIL killed)."""
+
+
+def _why(port: str, exc: Exception) -> HostError:
+    err = getattr(exc, "errno", None)
+    text = str(exc)
+    if err == errno.ENOENT or (err is None and "No such file" in text):
+        return HostError(f"serial port {port} does not exist: is the robot plugged in "
+                         f"(try `ls /dev/ttyACM* /dev/ttyUSB*`)?")
+    if err in (errno.EACCES, errno.EPERM) or "Permission denied" in text:
+        return HostError(f"permission denied opening serial port {port}: add yourself to the "
+                         f"dialout group (`sudo usermod -aG dialout $USER`, then log in again)")
+    if err == errno.EBUSY or "exclusively lock" in text or "Resource temporarily unavailable" in text \
+            or "busy" in text.lower():
+        return HostError(f"serial port {port} is busy: another program (a serial monitor, "
+                         f"another w2r-host) has it open; close that first")
+    if err == errno.ENOTTY or "Inappropriate ioctl" in text or "Not a typewriter" in text:
+        return HostError(f"{port} is not a serial port")
+    if err == errno.EISDIR or "Is a directory" in text:
+        return HostError(f"{port} is a directory, not a serial port")
+    return HostError(f"cannot open serial port {port}: {text}")
+
+
+class Link:
+    """An exclusively opened serial port."""
+
+    def __init__(self, port: str, baud: int, timeout: float = 0.02):
+        import serial  # pyserial; imported here so `--help` works without it
+
+        self.port = port
+        self.baud = baud
+        self._serial_mod = serial
+        if os.path.isdir(port):
+            raise _why(port, OSError(errno.EISDIR, "Is a directory"))
+        try:
+            # exclusive=True: a second monitor on the same port would steal
+            # bytes from this one; refuse it instead.
+            self.ser = serial.Serial(port, baud, timeout=timeout, write_timeout=1.0, exclusive=True)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise _why(port, exc) from None
+        self.device = os.path.realpath(port)
+
+    def read(self) -> bytes:
+        """Whatever has arrived, waiting at most the timeout for the first byte."""
+        try:
+            data = self.ser.read(1)
+            if data:
+                n = self.ser.in_waiting
+                if n:
+                    data += self.ser.read(n)
+            return data
+        except (self._serial_mod.SerialException, OSError, TypeError) as exc:
+            # TypeError: pyserial's read on an fd closed during shutdown
+            raise LinkLost(str(exc) or exc.__class__.__name__) from None
+
+    def write(self, data: bytes) -> None:
+        try:
+            self.ser.write(data)
+        except (self._serial_mod.SerialException, OSError) as exc:
+            raise LinkLost(str(exc) or exc.__class__.__name__) from None
+
+    def replaced(self) -> bool:
+        """True when PORT now names another device (the HIL re-created its
+        --link symlink, udev gave the robot a new node): this one is stale."""
+        try:
+            return os.path.realpath(self.port) != self.device or not os.path.exists(self.device)
+        except OSError:
+            return True
+
+    def close(self) -> None:
+        try:
+            self.ser.close()
+        except Exception:  # closing a vanished device may fail; nothing to save
+            pass

@@ -1,0 +1,139 @@
+"""Telemetry frames -> telemetry-log rows (the CSV of design.md).
+
+Columns: the ones design.md promises (``t_s,seq,mode,state,body_deg,...``
+including the IMU recording columns, so a log replays in the HIL as it is),
+then extras.  Every value is formatted with a fixed number of decimals chosen
+from the field's resolution, so the same frames always give the same bytes
+(``w2r-host decode`` of a raw capture reproduces the monitor's CSV exactly)
+and no resolution is lost.
+"""
+from __future__ import annotations
+
+import math
+import os
+import struct
+
+from .errors import HostError
+
+BASE_COLUMNS = ("t_s", "seq", "mode", "state", "body_deg", "front_deg", "rear_deg",
+                "front_target_deg", "rear_target_deg", "front_duty", "rear_duty",
+                "ax_g", "ay_g", "az_g", "gx_dps", "gy_dps", "gz_dps")
+EXTRA_COLUMNS = ("req_mode", "t_state_s", "body_rate_dps", "turns", "unwrapped_deg", "fault",
+                 "max_loop_us", "overruns", "dropped", "rx_errors", "enc_errors")
+
+
+def counter_columns(layout: dict) -> list:
+    taken = set(BASE_COLUMNS) | set(EXTRA_COLUMNS)
+    return [c if c not in taken else f"ctr_{c}" for c in layout["counters"]]
+
+
+def columns(layout: dict) -> list:
+    return list(BASE_COLUMNS) + list(EXTRA_COLUMNS) + counter_columns(layout)
+
+
+def decimals_for(scale: float) -> int:
+    """Enough decimals that two adjacent raw values never print the same."""
+    if scale <= 0:
+        return 6
+    return max(0, math.ceil(-math.log10(scale) - 1e-9)) + 1
+
+
+def _names(table):
+    return list(table)
+
+
+class RowMaker:
+    """Turns telemetry payloads into lists of strings (one per column)."""
+
+    def __init__(self, layout: dict):
+        tel = layout["messages"]["telemetry"]
+        self.struct = struct.Struct(tel["format"])
+        names = [f[0] for f in tel["fields"]]
+        self.idx = {n: i for i, n in enumerate(names)}
+        need = ("t_ms", "mode", "req_mode", "state", "fault", "t_state_ms", "theta_cdeg", "turns",
+                "omega_ddps", "front_cdeg", "rear_cdeg", "front_target_cdeg", "rear_target_cdeg",
+                "front_duty", "rear_duty", "ax", "ay", "az", "gx", "gy", "gz", "max_loop_us",
+                "overruns", "dropped", "rx_errors", "enc_errors")
+        missing = [n for n in need if n not in self.idx]
+        if missing:
+            raise HostError(f"the protocol layout's telemetry lacks field(s) {', '.join(missing)}")
+        self.modes = _names(layout["modes"])
+        self.states = _names(layout["states"])
+        self.faults = _names(layout["faults"])
+        self.a_lsb = float(layout["imu"]["accel_g_per_lsb"])
+        self.g_lsb = float(layout["imu"]["gyro_dps_per_lsb"])
+        self.a_fmt = "%%.%df" % decimals_for(self.a_lsb)
+        self.g_fmt = "%%.%df" % decimals_for(self.g_lsb)
+        self.ctr_idx = [self.idx["ctr_" + c] for c in layout["counters"]]
+        self.columns = columns(layout)
+
+    def _name(self, table, i):
+        return table[i] if 0 <= i < len(table) else f"?{i}"
+
+    def row(self, seq: int, payload: bytes) -> list:
+        v = self.struct.unpack(payload)
+        ix = self.idx
+        a, g = self.a_lsb, self.g_lsb
+        af, gf = self.a_fmt, self.g_fmt
+        theta = v[ix["theta_cdeg"]]
+        turns = v[ix["turns"]]
+        out = [
+            "%.3f" % (v[ix["t_ms"]] / 1000),
+            str(seq),
+            self._name(self.modes, v[ix["mode"]]),
+            self._name(self.states, v[ix["state"]]),
+            "%.2f" % (theta / 100),
+            "%.2f" % (v[ix["front_cdeg"]] / 100),
+            "%.2f" % (v[ix["rear_cdeg"]] / 100),
+            "%.2f" % (v[ix["front_target_cdeg"]] / 100),
+            "%.2f" % (v[ix["rear_target_cdeg"]] / 100),
+            "%.4f" % (v[ix["front_duty"]] / 255),
+            "%.4f" % (v[ix["rear_duty"]] / 255),
+            af % (v[ix["ax"]] * a), af % (v[ix["ay"]] * a), af % (v[ix["az"]] * a),
+            gf % (v[ix["gx"]] * g), gf % (v[ix["gy"]] * g), gf % (v[ix["gz"]] * g),
+            self._name(self.modes, v[ix["req_mode"]]),
+            "%.3f" % (v[ix["t_state_ms"]] / 1000),
+            "%.1f" % (v[ix["omega_ddps"]] / 10),
+            str(turns),
+            # integer centidegrees first: exact, no float drift on big turns
+            "%.2f" % ((36000 * turns + theta) / 100),
+            self._name(self.faults, v[ix["fault"]]),
+            str(v[ix["max_loop_us"]]), str(v[ix["overruns"]]), str(v[ix["dropped"]]),
+            str(v[ix["rx_errors"]]), str(v[ix["enc_errors"]]),
+        ]
+        out.extend(str(v[i]) for i in self.ctr_idx)
+        # "-0.000" would make equal values print differently; never emit it.
+        return [s[1:] if s.startswith("-") and not s.strip("-0.") else s for s in out]
+
+
+class CsvLog:
+    """The telemetry log file: header once, then one row per telemetry frame,
+    flushed per row so a Ctrl-C, a kill or a vanished device leaves a valid
+    file holding every frame received."""
+
+    def __init__(self, path: str, cols: list):
+        self.path = path
+        try:
+            self.fh = open(path, "w", encoding="utf-8", newline="\n")
+        except OSError as exc:
+            raise HostError(f"cannot write CSV {path}: {exc.strerror}") from None
+        self.rows = 0
+        self._write(",".join(cols))
+
+    def _write(self, line: str) -> None:
+        # One write + flush per line: the kernel gets whole lines only.
+        self.fh.write(line + "\n")
+        self.fh.flush()
+
+    def write(self, row: list) -> None:
+        self._write(",".join(row))
+        self.rows += 1
+
+    def close(self) -> None:
+        if not self.fh.closed:
+            self.fh.flush()
+            try:
+                os.fsync(self.fh.fileno())
+            except OSError:
+                pass
+            self.fh.close()
