@@ -1,0 +1,57 @@
+// The only door from the portable core to the hardware. firmware/src/main.cpp
+// implements it with the Arduino API; native tests and the cycle benchmark
+// implement it with fakes. Keeping it this narrow is what lets the HIL build
+// the unmodified firmware and lets every core module be tested on the host.
+#ifndef W2R_BOARD_H
+#define W2R_BOARD_H
+
+#include <stdint.h>
+
+namespace w2r {
+
+class Board {
+public:
+    virtual uint32_t micros() = 0;
+
+    // Interrupt masking for reading ISR-shared multi-byte data: an 8-bit MCU
+    // reads an int32 in four instructions, and an encoder edge in between
+    // would tear it. Only called from loop context (interrupts on).
+    virtual void irq_disable() = 0;
+    virtual void irq_enable() = 0;
+
+    // IMU bus: select() starts a transaction with chip select asserted.
+    virtual void imu_select() = 0;
+    virtual void imu_deselect() = 0;
+    virtual uint8_t spi_transfer(uint8_t out) = 0;
+
+    // Motor driver pins (numbers from w2r::cfg).
+    virtual void pin_write(uint8_t pin, bool high) = 0;
+    virtual void pwm_write(uint8_t pin, uint8_t duty) = 0;
+
+    // Serial link. serial_room() is the free space in the transmit ring;
+    // the core never writes more than that, so serial_write never waits.
+    virtual int serial_read() = 0;  // -1 when nothing is pending
+    virtual int serial_room() = 0;
+    virtual void serial_write(const uint8_t* data, uint8_t len) = 0;
+
+protected:
+    // Boards are static objects never deleted through this interface; a
+    // virtual destructor would drag operator delete into the AVR link.
+    ~Board() {}
+};
+
+// Interrupts off for the scope of one atomic read.
+class CriticalSection {
+public:
+    explicit CriticalSection(Board& b) : b_(b) { b_.irq_disable(); }
+    ~CriticalSection() { b_.irq_enable(); }
+
+private:
+    CriticalSection(const CriticalSection&);
+    CriticalSection& operator=(const CriticalSection&);
+    Board& b_;
+};
+
+}  // namespace w2r
+
+#endif

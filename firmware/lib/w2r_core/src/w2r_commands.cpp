@@ -1,0 +1,108 @@
+// Host -> device commands. Every command gets an ACK; anything but ACK_OK
+// is also counted in rx_errors. A command is decoded completely and checked
+// before it changes anything, so a malformed one cannot leave half its
+// effect behind.
+
+#include "w2r_controller.h"
+
+namespace w2r {
+
+namespace {
+// Bytes taken from the serial port per loop pass: bounds the pass's time
+// (the RX ring holds 63; commands are a few bytes and rare).
+const uint8_t RX_BYTES_PER_PASS = 16;
+}  // namespace
+
+void Controller::count_rx_error() {
+    if (rx_errors_ != 0xFFFFu) ++rx_errors_;
+}
+
+void Controller::service_rx() {
+    for (uint8_t n = 0; n < RX_BYTES_PER_PASS; ++n) {
+        int c = b_.serial_read();
+        if (c < 0) return;
+        if (!rx_.feed((uint8_t)c)) continue;
+        do {
+            handle_command(rx_.type(), rx_.seq(), rx_.payload(), rx_.len());
+        } while (rx_.next());
+    }
+}
+
+void Controller::ack(uint8_t type, uint8_t seq, uint8_t status) {
+    if (status != proto::ACK_OK) count_rx_error();
+    proto::Ack a;
+    a.cmd_type = type;
+    a.cmd_seq = seq;
+    a.status = status;
+    uint8_t p[proto::ACK_SIZE];
+    tx_.enqueue(proto::MSG_ACK, p, proto::encode(a, p));
+}
+
+void Controller::send_param(uint8_t id, uint8_t status) {
+    proto::Param m;
+    m.param = id;
+    m.status = status;
+    m.value = params_.get(id);
+    uint8_t p[proto::PARAM_SIZE];
+    tx_.enqueue(proto::MSG_PARAM, p, proto::encode(m, p));
+}
+
+void Controller::apply_param(uint8_t id) {
+    int8_t leg = Params::pid_leg(id);
+    if (leg >= 0) {
+        pid_[leg].configure(params_.pid((uint8_t)leg), cfg::LEGS[leg]);
+    } else if (id == cfg::PARAM_ESTIMATOR_TAU_S) {
+        est_.set_tau(params_.tau_s());
+    }
+}
+
+void Controller::handle_command(uint8_t type, uint8_t seq, const uint8_t* payload, uint8_t len) {
+    switch (type) {
+        case proto::MSG_SET_MODE: {
+            proto::SetMode m;
+            if (!proto::decode(payload, len, m)) return ack(type, seq, proto::ACK_BAD_LENGTH);
+            if (m.mode >= gait::MODE_COUNT) return ack(type, seq, proto::ACK_BAD_MODE);
+            // Stop is always allowed; moving again needs the fault cleared.
+            if (safety_.faulted() && m.mode != gait::MODE_STOP) return ack(type, seq, proto::ACK_FAULT_ACTIVE);
+            req_mode_ = m.mode;
+            return ack(type, seq, proto::ACK_OK);
+        }
+        case proto::MSG_SET_PARAM: {
+            proto::SetParam m;
+            if (!proto::decode(payload, len, m)) return ack(type, seq, proto::ACK_BAD_LENGTH);
+            uint8_t st = params_.set(m.param, m.value);
+            if (st == proto::ACK_OK) apply_param(m.param);
+            ack(type, seq, st);
+            // The readback states the value now in force, accepted or not.
+            if (Params::known(m.param)) send_param(m.param, st);
+            return;
+        }
+        case proto::MSG_GET_PARAM: {
+            proto::GetParam m;
+            if (!proto::decode(payload, len, m)) return ack(type, seq, proto::ACK_BAD_LENGTH);
+            if (!Params::known(m.param)) return ack(type, seq, proto::ACK_UNKNOWN_PARAM);
+            ack(type, seq, proto::ACK_OK);
+            return send_param(m.param, proto::ACK_OK);
+        }
+        case proto::MSG_IDENTIFY_REQ: {
+            proto::IdentifyReq m;
+            if (!proto::decode(payload, len, m)) return ack(type, seq, proto::ACK_BAD_LENGTH);
+            ack(type, seq, proto::ACK_OK);
+            return send_identify();
+        }
+        case proto::MSG_CLEAR_FAULT: {
+            proto::ClearFault m;
+            if (!proto::decode(payload, len, m)) return ack(type, seq, proto::ACK_BAD_LENGTH);
+            return ack(type, seq, clear_fault(b_.micros()));
+        }
+        case proto::MSG_HEARTBEAT: {
+            proto::Heartbeat m;
+            if (!proto::decode(payload, len, m)) return ack(type, seq, proto::ACK_BAD_LENGTH);
+            return ack(type, seq, proto::ACK_OK);
+        }
+        default:
+            return ack(type, seq, proto::ACK_UNKNOWN_COMMAND);
+    }
+}
+
+}  // namespace w2r

@@ -1,0 +1,210 @@
+#include "w2r_controller.h"
+
+#include <string.h>
+
+#include "w2r_units.h"
+
+namespace w2r {
+
+static_assert(proto::IDENTIFY_SIZE <= TxLink::QUEUED_PAYLOAD && proto::EVENT_SIZE <= TxLink::QUEUED_PAYLOAD &&
+                  proto::ACK_SIZE <= TxLink::QUEUED_PAYLOAD && proto::PARAM_SIZE <= TxLink::QUEUED_PAYLOAD,
+              "every queued device frame must fit a TxLink slot");
+static_assert(2 * gait::COUNTER_COUNT <= proto::TELEMETRY_SIZE, "counters are the tail of the telemetry");
+
+Controller::Controller(Board& b)
+    : b_(b), last_sample_us_(0), rx_errors_(0), req_mode_(gait::INITIAL_MODE), telem_pending_(false) {
+    memset(&raw_, 0, sizeof raw_);
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
+        counts_[i] = 0;
+        motor_[i].attach(i);
+        pid_[i].configure(params_.pid(i), cfg::LEGS[i]);
+    }
+    est_.set_tau(params_.tau_s());
+}
+
+void Controller::setup() {
+    uint32_t now = b_.micros();
+    clock_.start(now);
+    // Motors stay in standby until we know the IMU is there.
+    Motor::enable(b_, false);
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) motor_[i].drive(b_, 0);
+    if (!imu_.begin(b_)) safety_.trip(proto::FAULT_IMU_ABSENT);
+    last_sample_us_ = now;
+    read_counts();
+    gait_.start(clock_.ms(), counts_);
+    if (!safety_.faulted()) Motor::enable(b_, true);
+    inner_.start(now, cfg::INNER_PERIOD_US);
+    telem_.start(now, cfg::TELEMETRY_PERIOD_US);
+    send_identify();
+    tx_.pump(b_);
+}
+
+void Controller::read_counts() {
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) counts_[i] = enc_[i].count(b_);
+}
+
+void Controller::loop() {
+    uint32_t start = b_.micros();
+    clock_.update(start);
+    service_rx();
+    ImuRaw raw;
+    if (imu_.poll(b_, raw)) outer_step(b_.micros(), raw);
+    uint32_t now = b_.micros();
+    if (inner_.due(now)) inner_step(now);
+    if (telem_.due(now)) {
+        // The previous period's frame never found room: it is lost.
+        if (telem_pending_) tx_.count_drop();
+        telem_pending_ = true;
+    }
+    tx_.pump(b_);
+    if (telem_pending_ && send_telemetry()) telem_pending_ = false;
+    stats_.record(b_.micros() - start);
+}
+
+void Controller::outer_step(uint32_t now_us, const ImuRaw& raw) {
+    raw_ = raw;
+    last_sample_us_ = now_us;
+    est_.update(raw);
+    uint32_t now_ms = clock_.update(now_us);
+    read_counts();
+    gait::Signals s;
+    gait_.sense(est_.theta_cdeg(), est_.omega_cdps(), counts_, req_mode_, s);
+    if (gait_.step(now_ms, s, counts_)) send_event();
+}
+
+void Controller::inner_step(uint32_t now_us) {
+    read_counts();
+    if (!safety_.faulted() && imu_.present() && safety_.check_imu(now_us, last_sample_us_)) {
+        trip(proto::FAULT_IMU_TIMEOUT, now_us);
+    }
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
+        if (safety_.faulted()) {
+            motor_[i].drive(b_, 0);
+            continue;
+        }
+        int16_t d = pid_[i].update(gait_.target(i), counts_[i]);
+        motor_[i].drive(b_, d);
+        if (safety_.check_stall(i, now_us, d, pid_[i].output_limit(), counts_[i])) {
+            trip(safety_.fault(), now_us);
+        }
+    }
+}
+
+void Controller::trip(uint8_t fault, uint32_t now_us) {
+    safety_.trip(fault);  // no-op when this very fault latched already
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
+        motor_[i].drive(b_, 0);
+        pid_[i].reset();
+    }
+    Motor::enable(b_, false);
+    req_mode_ = gait::MODE_STOP;
+    if (gait_.state() != gait::STOP_STATE) {
+        gait_.enter(gait::STOP_STATE, clock_.update(now_us), counts_);
+        send_event();
+    }
+}
+
+uint8_t Controller::clear_fault(uint32_t now_us) {
+    if (!safety_.faulted()) return proto::ACK_OK;
+    // An absent IMU may have been a loose connector: probe again, and keep
+    // the fault if it is still not there.
+    if (safety_.fault() == proto::FAULT_IMU_ABSENT && !imu_.begin(b_)) return proto::ACK_FAULT_ACTIVE;
+    safety_.clear();
+    last_sample_us_ = now_us;  // the IMU gets a whole time-out to speak again
+    read_counts();
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) pid_[i].reset();
+    // Re-enter the stop state so its HOLD targets are where the legs are
+    // now, not where they were when the motors went off.
+    gait_.enter(gait::STOP_STATE, clock_.update(now_us), counts_);
+    send_event();
+    Motor::enable(b_, true);
+    return proto::ACK_OK;
+}
+
+void Controller::fill_telemetry(proto::Telemetry& m) {
+    uint32_t now_ms = clock_.ms();
+    m.t_ms = now_ms;
+    m.mode = gait_.mode();
+    m.req_mode = req_mode_;
+    m.state = gait_.state();
+    m.fault = safety_.fault();
+    uint32_t ts = now_ms - gait_.entry_ms();
+    m.t_state_ms = ts > 0xFFFFu ? 0xFFFFu : (uint16_t)ts;
+    m.theta_cdeg = sat_i16(est_.theta_cdeg());
+    m.turns = est_.turns();
+    m.omega_ddps = sat_i16(round_to_i32(est_.omega_dps() * 10.0f));
+    m.front_cdeg = sat_i16(counts_to_cdeg(counts_[cfg::LEG_FRONT], cfg::LEGS[cfg::LEG_FRONT].cdeg_per_count_q16));
+    m.rear_cdeg = sat_i16(counts_to_cdeg(counts_[cfg::LEG_REAR], cfg::LEGS[cfg::LEG_REAR].cdeg_per_count_q16));
+    m.front_target_cdeg =
+        sat_i16(counts_to_cdeg(gait_.target(cfg::LEG_FRONT), cfg::LEGS[cfg::LEG_FRONT].cdeg_per_count_q16));
+    m.rear_target_cdeg =
+        sat_i16(counts_to_cdeg(gait_.target(cfg::LEG_REAR), cfg::LEGS[cfg::LEG_REAR].cdeg_per_count_q16));
+    m.front_duty = motor_[cfg::LEG_FRONT].duty();
+    m.rear_duty = motor_[cfg::LEG_REAR].duty();
+    m.ax = raw_.accel[0];
+    m.ay = raw_.accel[1];
+    m.az = raw_.accel[2];
+    m.gx = raw_.gyro[0];
+    m.gy = raw_.gyro[1];
+    m.gz = raw_.gyro[2];
+    m.max_loop_us = stats_.peek_max_loop_us();
+    m.overruns = inner_.overruns();
+    m.dropped = tx_.dropped();
+    m.rx_errors = rx_errors();
+    uint32_t enc = 0;
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) enc += enc_[i].errors(b_);
+    m.enc_errors = enc > 0xFFFFu ? 0xFFFFu : (uint16_t)enc;
+    // Counter fields are named by the spec; they are set from the payload
+    // bytes below (see send_telemetry) so this file need not know the names.
+}
+
+bool Controller::send_telemetry() {
+    const uint8_t frame = proto::HEADER_BYTES + proto::TELEMETRY_SIZE + proto::CRC_BYTES;
+    // Check before encoding: a frame that cannot go out costs nothing.
+    if (!tx_.idle() || b_.serial_room() < frame) return false;
+    proto::Telemetry m;
+    memset(&m, 0, sizeof m);
+    fill_telemetry(m);
+    uint8_t p[proto::TELEMETRY_SIZE];
+    proto::encode(m, p);
+    // The spec's counters are the last i16 fields of the telemetry payload,
+    // in CounterId order (codegen/protocol.py appends them).
+    // TODO(codegen): a generated proto::set_counters(Telemetry&, const int16_t*)
+    // would replace this.
+    for (int i = 0; i < (int)gait::COUNTER_COUNT; ++i) {
+        proto::detail::put_i16(p + proto::TELEMETRY_SIZE - 2 * ((int)gait::COUNTER_COUNT - i), gait_.counter((uint8_t)i));
+    }
+    if (!tx_.send_now(b_, proto::MSG_TELEMETRY, p, sizeof p)) return false;
+    stats_.take_max_loop_us();
+    return true;
+}
+
+void Controller::send_event() {
+    proto::Event e;
+    e.t_ms = gait_.entry_ms();
+    e.from_state = gait_.from();
+    e.to_state = gait_.state();
+    e.req_mode = req_mode_;
+    e.theta_cdeg = sat_i16(est_.theta_cdeg());
+    uint8_t p[proto::EVENT_SIZE];
+    tx_.enqueue(proto::MSG_EVENT, p, proto::encode(e, p));
+}
+
+void Controller::send_identify() {
+    proto::Identify m;
+    m.fw_version = cfg::FW_VERSION;
+    m.protocol_version = cfg::PROTOCOL_VERSION;
+    m.spec_hash = cfg::SPEC_HASH;
+    m.telemetry_hz = cfg::TELEMETRY_HZ;
+    m.inner_hz = cfg::INNER_HZ;
+    m.outer_hz = cfg::OUTER_HZ;
+    uint8_t p[proto::IDENTIFY_SIZE];
+    tx_.enqueue(proto::MSG_IDENTIFY, p, proto::encode(m, p));
+}
+
+uint16_t Controller::rx_errors() const {
+    uint32_t n = (uint32_t)rx_errors_ + rx_.errors();
+    return n > 0xFFFFu ? 0xFFFFu : (uint16_t)n;
+}
+
+}  // namespace w2r

@@ -1,0 +1,98 @@
+// The controller: owns every core module and runs them from loop().
+// firmware/src/main.cpp creates one with its Board and calls
+//   setup()                 once, after the board's pins, SPI and Serial are up
+//   loop()                  as often as possible (it never waits)
+//   encoder_init(leg, a, b) before attaching the encoder interrupts
+//   encoder_edge(leg, a, b) from the encoder pin-change ISRs
+//
+// One loop() pass: take host bytes and act on commands; poll the IMU and,
+// on a new sample, run the outer step (estimator + gait engine); run the
+// inner step (two PIDs + motors + stall watch) when its tick is due; send
+// telemetry when due and the transmit ring has room; drain queued frames.
+// outer_step(), inner_step() and send_telemetry() are public so the cycle
+// benchmark and tests can time and drive them one at a time.
+#ifndef W2R_CONTROLLER_H
+#define W2R_CONTROLLER_H
+
+#include <stdint.h>
+
+#include "w2r_board.h"
+#include "w2r_estimator.h"
+#include "w2r_frame.h"
+#include "w2r_gait_engine.h"
+#include "w2r_lsm6ds3.h"
+#include "w2r_motor.h"
+#include "w2r_params.h"
+#include "w2r_pid.h"
+#include "w2r_quadrature.h"
+#include "w2r_safety.h"
+#include "w2r_scheduler.h"
+
+namespace w2r {
+
+class Controller {
+public:
+    explicit Controller(Board& b);
+
+    void setup();
+    void loop();
+
+    void encoder_init(uint8_t leg, bool a, bool b) { enc_[leg].init(a, b); }
+    void encoder_edge(uint8_t leg, bool a, bool b) { enc_[leg].edge(a, b); }
+
+    // Pieces of loop(), for the benchmark and tests.
+    void outer_step(uint32_t now_us, const ImuRaw& raw);
+    void inner_step(uint32_t now_us);
+    bool send_telemetry();
+    void handle_command(uint8_t type, uint8_t seq, const uint8_t* payload, uint8_t len);
+
+    // Read-outs (tests, benchmark).
+    uint8_t fault() const { return safety_.fault(); }
+    uint8_t req_mode() const { return req_mode_; }
+    const GaitEngine& gait() const { return gait_; }
+    const Estimator& estimator() const { return est_; }
+    int16_t duty(uint8_t leg) const { return motor_[leg].duty(); }
+    uint16_t rx_errors() const;
+    uint16_t dropped() const { return tx_.dropped(); }
+    uint32_t now_ms() const { return clock_.ms(); }
+    void fill_telemetry(proto::Telemetry& m);
+
+private:
+    void read_counts();
+    void trip(uint8_t fault, uint32_t now_us);
+    void apply_param(uint8_t id);
+    uint8_t clear_fault(uint32_t now_us);
+    void send_event();
+    void send_identify();
+    void ack(uint8_t type, uint8_t seq, uint8_t status);
+    void send_param(uint8_t id, uint8_t status);
+    void service_rx();
+    void count_rx_error();
+
+    Board& b_;
+    Lsm6ds3 imu_;
+    Estimator est_;
+    Quadrature enc_[cfg::LEG_COUNT];
+    Pid pid_[cfg::LEG_COUNT];
+    Motor motor_[cfg::LEG_COUNT];
+    GaitEngine gait_;
+    Safety safety_;
+    Params params_;
+    FrameParser rx_;
+    TxLink tx_;
+    Periodic inner_;
+    Periodic telem_;
+    LoopStats stats_;
+    MsClock clock_;
+
+    ImuRaw raw_;
+    int32_t counts_[cfg::LEG_COUNT];
+    uint32_t last_sample_us_;
+    uint16_t rx_errors_;
+    uint8_t req_mode_;
+    bool telem_pending_;
+};
+
+}  // namespace w2r
+
+#endif

@@ -1,0 +1,131 @@
+#include "w2r_frame.h"
+
+#include <string.h>
+
+namespace w2r {
+
+uint16_t crc16_update(uint16_t crc, uint8_t byte) {
+    crc ^= (uint16_t)byte << 8;
+    for (uint8_t i = 0; i < 8; ++i) crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+    return crc;
+}
+
+uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc) {
+    for (uint8_t i = 0; i < len; ++i) crc = crc16_update(crc, data[i]);
+    return crc;
+}
+
+uint8_t build_frame(uint8_t type, uint8_t seq, const uint8_t* payload, uint8_t len, uint8_t* out) {
+    if (len > proto::MAX_PAYLOAD) return 0;
+    out[0] = proto::SYNC;
+    out[1] = len;
+    out[2] = type;
+    out[3] = seq;
+    if (len) memcpy(out + proto::HEADER_BYTES, payload, len);
+    uint8_t n = (uint8_t)(proto::HEADER_BYTES + len);
+    uint16_t crc = crc16(out + 1, (uint8_t)(n - 1));
+    out[n] = (uint8_t)crc;
+    out[n + 1] = (uint8_t)(crc >> 8);
+    return (uint8_t)(n + proto::CRC_BYTES);
+}
+
+// ---- parser ---------------------------------------------------------------
+
+FrameParser::Verdict FrameParser::verdict(uint8_t n) const {
+    if (n < 2) return MORE;
+    uint8_t len = buf_[1];
+    if (len > proto::MAX_PAYLOAD) return BAD;
+    uint8_t total = (uint8_t)(proto::HEADER_BYTES + len + proto::CRC_BYTES);
+    if (n < total) return MORE;
+    uint8_t body = (uint8_t)(proto::HEADER_BYTES + len);
+    uint16_t crc = crc16(buf_ + 1, (uint8_t)(body - 1));
+    uint16_t got = (uint16_t)(buf_[body] | ((uint16_t)buf_[body + 1] << 8));
+    return crc == got ? GOOD : BAD;
+}
+
+void FrameParser::drop(uint8_t n) {
+    if (n >= have_) {
+        have_ = 0;
+    } else {
+        memmove(buf_, buf_ + n, (size_t)(have_ - n));
+        have_ = (uint8_t)(have_ - n);
+    }
+    scan_ = 0;
+}
+
+bool FrameParser::feed(uint8_t byte) {
+    if (taken_) {
+        drop(taken_);
+        taken_ = 0;
+    }
+    if (have_ == 0 && byte != proto::SYNC) return false;  // idle line noise
+    if (have_ >= sizeof buf_) drop(1);  // cannot happen: frames resolve by MAX_FRAME
+    buf_[have_++] = byte;
+    return next();
+}
+
+bool FrameParser::next() {
+    if (taken_) {
+        drop(taken_);
+        taken_ = 0;
+    }
+    while (scan_ < have_) {
+        if (buf_[0] != proto::SYNC) {
+            drop(1);
+            continue;
+        }
+        ++scan_;
+        Verdict v = verdict(scan_);
+        if (v == MORE) continue;
+        if (v == BAD) {
+            if (errors_ != 0xFFFFu) ++errors_;
+            drop(1);  // the false SYNC; what follows is judged again
+            continue;
+        }
+        if (frames_ != 0xFFFFu) ++frames_;
+        taken_ = scan_;
+        return true;
+    }
+    return false;
+}
+
+// ---- transmit link ----------------------------------------------------------
+
+bool TxLink::write(Board& b, uint8_t type, const uint8_t* payload, uint8_t len) {
+    uint8_t frame[proto::MAX_FRAME];
+    int need = proto::HEADER_BYTES + len + proto::CRC_BYTES;
+    if (len > proto::MAX_PAYLOAD || b.serial_room() < need) return false;
+    uint8_t n = build_frame(type, seq_, payload, len, frame);
+    b.serial_write(frame, n);
+    ++seq_;
+    return true;
+}
+
+bool TxLink::enqueue(uint8_t type, const uint8_t* payload, uint8_t len) {
+    if (count_ >= QUEUE_LEN || len > QUEUED_PAYLOAD) {
+        count_drop();
+        return false;
+    }
+    Slot& s = q_[(uint8_t)((head_ + count_) % QUEUE_LEN)];
+    s.type = type;
+    s.len = len;
+    if (len) memcpy(s.payload, payload, len);
+    ++count_;
+    return true;
+}
+
+void TxLink::pump(Board& b) {
+    while (count_) {
+        Slot& s = q_[head_];
+        if (!write(b, s.type, s.payload, s.len)) return;
+        head_ = (uint8_t)((head_ + 1) % QUEUE_LEN);
+        --count_;
+    }
+}
+
+bool TxLink::send_now(Board& b, uint8_t type, const uint8_t* payload, uint8_t len) {
+    if (count_) return false;  // queued frames go first
+    return write(b, type, payload, len);
+}
+
+}  // namespace w2r

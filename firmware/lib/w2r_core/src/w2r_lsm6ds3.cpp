@@ -1,0 +1,59 @@
+#include "w2r_lsm6ds3.h"
+
+#include "w2r_config.h"
+
+namespace w2r {
+
+namespace {
+const uint8_t SPI_READ = 0x80;  // address bit 7: read; IF_INC walks the burst
+}
+
+bool Lsm6ds3::id_ok(uint8_t id) { return id == cfg::IMU_WHO_AM_I || id == WHO_AM_I_TRC; }
+
+uint8_t Lsm6ds3::read_reg(Board& b, uint8_t reg) {
+    b.imu_select();
+    b.spi_transfer(SPI_READ | reg);
+    uint8_t v = b.spi_transfer(0);
+    b.imu_deselect();
+    return v;
+}
+
+void Lsm6ds3::write_reg(Board& b, uint8_t reg, uint8_t v) {
+    b.imu_select();
+    b.spi_transfer(reg);
+    b.spi_transfer(v);
+    b.imu_deselect();
+}
+
+bool Lsm6ds3::begin(Board& b) {
+    present_ = false;
+    id_ = read_reg(b, REG_WHO_AM_I);
+    if (!id_ok(id_)) return false;
+    // CTRL3_C first: BDU must hold before the first sample is latched, and
+    // IF_INC before any burst.
+    write_reg(b, REG_CTRL3_C, cfg::IMU_CTRL3_C);
+    write_reg(b, REG_CTRL1_XL, cfg::IMU_CTRL1_XL);
+    write_reg(b, REG_CTRL2_G, cfg::IMU_CTRL2_G);
+    present_ = read_reg(b, REG_CTRL3_C) == cfg::IMU_CTRL3_C &&
+               read_reg(b, REG_CTRL1_XL) == cfg::IMU_CTRL1_XL &&
+               read_reg(b, REG_CTRL2_G) == cfg::IMU_CTRL2_G;
+    return present_;
+}
+
+bool Lsm6ds3::poll(Board& b, ImuRaw& out) {
+    if (!present_) return false;
+    const uint8_t ready = STATUS_XLDA | STATUS_GDA;
+    if ((read_reg(b, REG_STATUS) & ready) != ready) return false;
+    uint8_t buf[12];
+    b.imu_select();
+    b.spi_transfer(SPI_READ | REG_OUTX_L_G);
+    for (uint8_t i = 0; i < sizeof buf; ++i) buf[i] = b.spi_transfer(0);
+    b.imu_deselect();
+    for (uint8_t i = 0; i < 3; ++i) {
+        out.gyro[i] = (int16_t)(buf[2 * i] | ((uint16_t)buf[2 * i + 1] << 8));
+        out.accel[i] = (int16_t)(buf[6 + 2 * i] | ((uint16_t)buf[7 + 2 * i] << 8));
+    }
+    return true;
+}
+
+}  // namespace w2r

@@ -1,0 +1,40 @@
+// TB6612FNG-style channel: IN1/IN2 pick the direction, PWM the magnitude,
+// one standby line for the whole driver. Truth table used:
+//   IN1 H, IN2 L, PWM d  -> forward at d   (positive effective duty)
+//   IN1 L, IN2 H, PWM d  -> reverse at d
+//   IN1 H, IN2 H         -> short brake    (duty 0, cfg::IDLE_BRAKE)
+//   IN1 L, IN2 L, PWM H  -> coast (outputs off; PWM held high because
+//                           PWM low with the inputs set means brake)
+//   STBY L               -> everything off (faults)
+// The effective duty is duty * LegCfg.direction, so a leg wired the other
+// way round is a spec change, not a code change.
+#ifndef W2R_MOTOR_H
+#define W2R_MOTOR_H
+
+#include <stdint.h>
+
+#include "w2r_board.h"
+#include "w2r_config.h"
+
+namespace w2r {
+
+class Motor {
+public:
+    Motor() : leg_(0), last_(0), written_(false) {}
+    void attach(uint8_t leg) { leg_ = leg; written_ = false; }
+
+    // duty in PWM steps, sign = opening direction; clamped to +-PWM_MAX.
+    void drive(Board& b, int16_t duty);
+    int16_t duty() const { return last_; }
+
+    static void enable(Board& b, bool on) { b.pin_write(cfg::STBY_PIN, on); }
+
+private:
+    uint8_t leg_;
+    int16_t last_;
+    bool written_;
+};
+
+}  // namespace w2r
+
+#endif

@@ -1,0 +1,57 @@
+#include "w2r_params.h"
+
+#include "w2r_protocol.h"
+
+namespace w2r {
+
+Params::Params() {
+    for (uint8_t i = 0; i < cfg::PARAM_COUNT; ++i) v_[i] = cfg::PARAMS[i].def;
+}
+
+uint8_t Params::set(uint8_t id, float value) {
+    if (!known(id)) return proto::ACK_UNKNOWN_PARAM;
+    const cfg::ParamCfg& P = cfg::PARAMS[id];
+    // Written so that NaN fails the test.
+    if (!(value >= P.lo && value <= P.hi)) return proto::ACK_OUT_OF_RANGE;
+    v_[id] = value;
+    return proto::ACK_OK;
+}
+
+int8_t Params::pid_leg(uint8_t id) {
+    switch (id) {
+        case cfg::PARAM_PID_FRONT_KP:
+        case cfg::PARAM_PID_FRONT_KI:
+        case cfg::PARAM_PID_FRONT_KD:
+        case cfg::PARAM_PID_FRONT_OUTPUT_LIMIT:
+        case cfg::PARAM_PID_FRONT_INTEGRAL_LIMIT:
+            return cfg::LEG_FRONT;
+        case cfg::PARAM_PID_REAR_KP:
+        case cfg::PARAM_PID_REAR_KI:
+        case cfg::PARAM_PID_REAR_KD:
+        case cfg::PARAM_PID_REAR_OUTPUT_LIMIT:
+        case cfg::PARAM_PID_REAR_INTEGRAL_LIMIT:
+            return cfg::LEG_REAR;
+        default:
+            return -1;
+    }
+}
+
+cfg::PidCfg Params::pid(uint8_t leg) const {
+    cfg::PidCfg g;
+    if (leg == cfg::LEG_FRONT) {
+        g.kp = v_[cfg::PARAM_PID_FRONT_KP];
+        g.ki = v_[cfg::PARAM_PID_FRONT_KI];
+        g.kd = v_[cfg::PARAM_PID_FRONT_KD];
+        g.output_limit = v_[cfg::PARAM_PID_FRONT_OUTPUT_LIMIT];
+        g.integral_limit = v_[cfg::PARAM_PID_FRONT_INTEGRAL_LIMIT];
+    } else {
+        g.kp = v_[cfg::PARAM_PID_REAR_KP];
+        g.ki = v_[cfg::PARAM_PID_REAR_KI];
+        g.kd = v_[cfg::PARAM_PID_REAR_KD];
+        g.output_limit = v_[cfg::PARAM_PID_REAR_OUTPUT_LIMIT];
+        g.integral_limit = v_[cfg::PARAM_PID_REAR_INTEGRAL_LIMIT];
+    }
+    return g;
+}
+
+}  // namespace w2r

@@ -1,0 +1,100 @@
+#include "w2r_pid.h"
+
+#include "w2r_estimator.h"  // round_to_i32
+
+namespace w2r {
+
+namespace {
+// Any term beyond twice full scale saturates the output anyway; capping the
+// factors so products stay below this keeps the sum inside int32.
+const int32_t TERM_CAP_Q12 = (int32_t)cfg::PWM_MAX * 2L * 4096L;
+const int32_t ERR_CAP = 8191;   // counts; several times any leg's travel
+const int32_t K_CAP = 1L << 24;  // largest native gain we keep
+
+int32_t clamp32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }
+
+int32_t native(float v) {
+    if (!(v > 0)) return 0;  // also NaN
+    int32_t k = round_to_i32(v);
+    return k > K_CAP ? K_CAP : k;
+}
+
+int32_t cap_for(int32_t k, int32_t term_cap) {
+    if (k <= 0) return ERR_CAP;
+    int32_t c = term_cap / k + 1;
+    return c > ERR_CAP ? ERR_CAP : c;
+}
+}  // namespace
+
+Pid::Pid()
+    : kp_q12_(0), ki_q20_(0), kd_q12_(0), e_cap_p_(ERR_CAP), e_cap_i_(ERR_CAP), d_cap_(ERR_CAP),
+      i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0), prev_meas_(0), last_err_(0),
+      out_lim_(0), out_(0), primed_(false) {}
+
+void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
+    const float pwm_per_deg = (float)cfg::PWM_MAX / leg.counts_per_deg;  // duty 1.0 = PWM_MAX
+    const float tick_s = (float)cfg::INNER_PERIOD_US * 1e-6f;
+    int32_t old_p = kp_q12_ * clamp32(last_err_, -e_cap_p_, e_cap_p_);
+
+    kp_q12_ = native(g.kp * pwm_per_deg * 4096.0f);
+    ki_q20_ = native(g.ki * pwm_per_deg * tick_s * 1048576.0f);
+    kd_q12_ = native(g.kd * pwm_per_deg / tick_s * 4096.0f);
+    e_cap_p_ = cap_for(kp_q12_, TERM_CAP_Q12);
+    d_cap_ = cap_for(kd_q12_, TERM_CAP_Q12);
+
+    float lim = g.output_limit * (float)cfg::PWM_MAX;
+    int32_t ol = lim > 0 ? round_to_i32(lim) : 0;
+    out_lim_ = (int16_t)(ol > cfg::DUTY_LIMIT_PWM ? cfg::DUTY_LIMIT_PWM : ol);
+    float il = g.integral_limit * (float)cfg::PWM_MAX * 1048576.0f;
+    i_lim_q20_ = il > 0 ? (il > 1.0e9f ? 1000000000L : round_to_i32(il)) : 0;  // headroom for i + step
+    e_cap_i_ = cap_for(ki_q20_, i_lim_q20_ > 0 ? i_lim_q20_ : 1);
+
+    min_counts_ = leg.min_counts;
+    max_counts_ = leg.max_counts;
+
+    if (primed_) {
+        // Bumpless: whatever the proportional term gained or lost with the
+        // new kp, the integral gives back (as far as its limit allows).
+        int32_t new_p = kp_q12_ * clamp32(last_err_, -e_cap_p_, e_cap_p_);
+        int32_t shift = clamp32(old_p - new_p, -TERM_CAP_Q12, TERM_CAP_Q12);
+        i_q20_ = clamp32(i_q20_ + shift * 256L, -i_lim_q20_, i_lim_q20_);
+    } else {
+        i_q20_ = clamp32(i_q20_, -i_lim_q20_, i_lim_q20_);
+    }
+}
+
+void Pid::reset() {
+    i_q20_ = 0;
+    last_err_ = 0;
+    out_ = 0;
+    primed_ = false;
+}
+
+int32_t Pid::clamp_target(int32_t t) const { return clamp32(t, min_counts_, max_counts_); }
+
+int16_t Pid::update(int32_t target_counts, int32_t measured) {
+    if (!primed_) {
+        prev_meas_ = measured;  // no derivative kick on the first tick
+        primed_ = true;
+    }
+    int32_t e = clamp32(clamp_target(target_counts) - measured, -ERR_CAP, ERR_CAP);
+    int32_t dm = clamp32(measured - prev_meas_, -d_cap_, d_cap_);
+    prev_meas_ = measured;
+    last_err_ = e;
+
+    int32_t p = kp_q12_ * clamp32(e, -e_cap_p_, e_cap_p_);
+    int32_t d = kd_q12_ * dm;
+    int32_t base = p - d;
+    int32_t lim_q12 = (int32_t)out_lim_ * 4096L;
+
+    int32_t i_next = clamp32(i_q20_ + ki_q20_ * clamp32(e, -e_cap_i_, e_cap_i_), -i_lim_q20_, i_lim_q20_);
+    int32_t u_next = base + (i_next >> 8);
+    bool winds_up = (e > 0 && u_next > lim_q12 && i_next > i_q20_) || (e < 0 && u_next < -lim_q12 && i_next < i_q20_);
+    if (!winds_up) i_q20_ = i_next;
+
+    int32_t u = (base + (i_q20_ >> 8) + 2048) >> 12;  // round to PWM steps
+    out_ = (int16_t)clamp32(u, -out_lim_, out_lim_);
+    return out_;
+}
+
+}  // namespace w2r

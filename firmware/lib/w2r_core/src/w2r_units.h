@@ -1,0 +1,27 @@
+// Conversions between the firmware's native units that more than one
+// module needs, with the same rounding everywhere (the host and the HIL
+// reproduce these formulas exactly).
+#ifndef W2R_UNITS_H
+#define W2R_UNITS_H
+
+#include <stdint.h>
+
+namespace w2r {
+
+inline int32_t clamp_i32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }
+
+inline int16_t sat_i16(int32_t v) { return (int16_t)clamp_i32(v, -32768L, 32767L); }
+
+// centidegrees = floor(counts * cdeg_per_count_q16 / 65536), counts first
+// clamped to +-32767. Split into high and low halves of the Q16 factor so
+// the product never overflows int32 (and needs no 64-bit multiply on AVR).
+inline int32_t counts_to_cdeg(int32_t counts, int32_t cdeg_per_count_q16) {
+    int32_t c = clamp_i32(counts, -32767L, 32767L);
+    int32_t hi = cdeg_per_count_q16 >> 16;
+    int32_t lo = cdeg_per_count_q16 & 0xFFFFL;
+    return c * hi + ((c * lo) >> 16);
+}
+
+}  // namespace w2r
+
+#endif
