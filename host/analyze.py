@@ -1,0 +1,178 @@
+"""`w2r-host analyze`: what a telemetry log says about a run.
+
+Time base: the duty (and state) of row k holds from t_k until t_{k+1}
+(the firmware keeps a command until the next sample), so row k is credited
+with T_k = t_{k+1} - t_k, the *real* sample period from the log; the last
+row ends the log and carries no time.  Intervals that are not positive (the
+device restarted: t_s begins again) split the log into segments; intervals
+longer than GAP_FACTOR times the median period (the link was down) are gaps:
+they are reported and not credited, since nothing is known about them.
+
+Energy, paper eq. (4), per motor: E = sum_k |d_k| V i_stall T_k with d the
+duty fraction (``*_duty`` column), V = robot.battery_v and i_stall =
+robot.motor_stall_a from the spec; a leg has robot.motors_per_leg motors in
+parallel driven by the same PWM.  Cost of transport, eq. (5):
+CoT = sum_i E_i / (m g D), m = robot.mass_kg, D = --distance-m.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from . import logfile
+from .errors import HostError
+
+G = 9.81
+GAP_FACTOR = 10.0
+# A forward roll is -360 deg of unwrapped body angle from where the segment
+# started; ending a few degrees short (settling upright) still counts.
+ROLL_TOLERANCE_DEG = 10.0
+
+
+def _median(xs):
+    xs = sorted(xs)
+    n = len(xs)
+    return 0.0 if n == 0 else (xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2]))
+
+
+def unwrapped(log) -> list:
+    if log.has("unwrapped_deg"):
+        return list(log.cols["unwrapped_deg"])
+    if log.has("turns"):
+        return [360.0 * k + b for k, b in zip(log.cols["turns"], log.cols["body_deg"])]
+    # No turn count: unwrap the wrapped angle by the shortest step.
+    out, acc = [], None
+    for b in log.cols["body_deg"]:
+        if acc is None:
+            acc = b
+        else:
+            d = (b - prev + 180.0) % 360.0 - 180.0
+            acc += d
+        prev = b
+        out.append(acc)
+    return out
+
+
+def analyze(log, robot: dict, walk_upright=None, walk_states=(), distance_m=None) -> dict:
+    t = log.cols["t_s"]
+    n = len(t)
+    states = log.cols["state"]
+    modes = log.cols["mode"]
+    duty = {"front": log.cols["front_duty"], "rear": log.cols["rear_duty"]}
+    dts = [t[k + 1] - t[k] for k in range(n - 1)]
+    period = _median([d for d in dts if d > 0])
+    gap_limit = GAP_FACTOR * period if period > 0 else math.inf
+    credit = [0.0] * n
+    segments = [[0]]
+    gaps, gap_s = 0, 0.0
+    for k, d in enumerate(dts):
+        if d <= 0:
+            segments.append([k + 1])       # device restarted: a new segment
+            continue
+        segments[-1].append(k + 1)
+        if d > gap_limit:
+            gaps += 1
+            gap_s += d
+            continue
+        credit[k] = d
+    duration = sum(credit)
+    t_mode, t_state = {}, {}
+    for k in range(n):
+        if credit[k]:
+            t_mode[modes[k]] = t_mode.get(modes[k], 0.0) + credit[k]
+            t_state[states[k]] = t_state.get(states[k], 0.0) + credit[k]
+    transitions = {}
+    n_trans = 0
+    walk_cycles = 0
+    for seg in segments:
+        for a, b in zip(seg, seg[1:]):
+            if states[a] != states[b]:
+                key = f"{states[a]}->{states[b]}"
+                transitions[key] = transitions.get(key, 0) + 1
+                n_trans += 1
+                if walk_upright is not None and states[b] == walk_upright and states[a] in walk_states:
+                    walk_cycles += 1
+    u = unwrapped(log)
+    rolls_fwd = rolls_back = 0
+    for seg in segments:
+        us = [u[k] for k in seg]
+        ref = us[0]
+        tol = ROLL_TOLERANCE_DEG / 360.0
+        rolls_fwd += max(0, math.floor((ref - min(us)) / 360.0 + tol))
+        rolls_back += max(0, math.floor((max(us) - ref) / 360.0 + tol))
+    v = float(robot["battery_v"])
+    i_stall = float(robot["motor_stall_a"])
+    per_leg_motors = int(robot.get("motors_per_leg", 1))
+    per_motor = {leg: sum(abs(duty[leg][k]) * v * i_stall * credit[k] for k in range(n)) for leg in duty}
+    per_leg = {leg: per_leg_motors * e for leg, e in per_motor.items()}
+    total = sum(per_leg.values())
+    out = {
+        "log": log.path,
+        "rows": n,
+        "segments": len(segments),
+        "duration_s": duration,
+        "sample_period_s": period,
+        "gaps": gaps,
+        "gap_s": gap_s,
+        "time_per_mode_s": dict(sorted(t_mode.items())),
+        "time_per_state_s": dict(sorted(t_state.items())),
+        "transitions": n_trans,
+        "transition_counts": dict(sorted(transitions.items())),
+        "rolls_forward": rolls_fwd,
+        "rolls_backward": rolls_back,
+        "walk_cycles": walk_cycles,
+        "energy_per_motor_j": per_motor,
+        "energy_per_leg_j": per_leg,
+        "motors_per_leg": per_leg_motors,
+        "energy_total_j": total,
+        "average_power_w": total / duration if duration > 0 else 0.0,
+        "constants": {"battery_v": v, "motor_stall_a": i_stall, "mass_kg": float(robot["mass_kg"]),
+                      "length_m": float(robot["length_m"]), "g": G},
+    }
+    if distance_m is not None:
+        m = float(robot["mass_kg"])
+        speed = distance_m / duration if duration > 0 else 0.0
+        out.update({"distance_m": distance_m, "speed_m_s": speed,
+                    "body_lengths_per_s": speed / float(robot["length_m"]),
+                    "cost_of_transport": total / (m * G * distance_m)})
+    return out
+
+
+def _text(r: dict) -> str:
+    lines = [f"log           {r['log']}: {r['rows']} rows, {r['segments']} segment(s), "
+             f"sample period {r['sample_period_s'] * 1000:.1f} ms"]
+    lines.append(f"duration      {r['duration_s']:.3f} s" +
+                 (f" (+ {r['gaps']} gap(s), {r['gap_s']:.3f} s, not counted)" if r["gaps"] else ""))
+    lines.append("time per mode " + ", ".join(f"{k} {v:.3f} s" for k, v in r["time_per_mode_s"].items()))
+    lines.append("time / state  " + ", ".join(f"{k} {v:.3f} s" for k, v in r["time_per_state_s"].items()))
+    lines.append(f"transitions   {r['transitions']}" + (": " + ", ".join(
+        f"{k} x{v}" for k, v in r["transition_counts"].items()) if r["transitions"] else ""))
+    lines.append(f"rolls         {r['rolls_forward']} forward, {r['rolls_backward']} backward (from the unwrapped angle)")
+    lines.append(f"walk cycles   {r['walk_cycles']}")
+    mp = r["motors_per_leg"]
+    for leg in ("front", "rear"):
+        lines.append(f"energy {leg:5s}  {r['energy_per_leg_j'][leg]:.4f} J ({mp} motor(s), "
+                     f"{r['energy_per_motor_j'][leg]:.4f} J each)")
+    lines.append(f"energy total  {r['energy_total_j']:.4f} J, average power {r['average_power_w']:.4f} W")
+    if "distance_m" in r:
+        lines.append(f"distance      {r['distance_m']:g} m: speed {r['speed_m_s']:.4f} m/s "
+                     f"({r['body_lengths_per_s']:.3f} body lengths/s), CoT {r['cost_of_transport']:.3f}")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    from . import spec
+
+    if args.distance_m is not None and not (args.distance_m > 0 and math.isfinite(args.distance_m)):
+        raise HostError(f"--distance-m must be a positive distance in metres, got {args.distance_m:g}")
+    log = logfile.load(args.log)
+    _layout, model = spec.load(args.spec)
+    for key in ("battery_v", "motor_stall_a", "mass_kg", "length_m"):
+        if key not in model.robot:
+            raise HostError(f"{args.spec}: robot.{key} is missing; analyze needs it for eq. (4)/(5)")
+    walk_upright = model.uprights.get("walk")
+    walk_states = tuple(s.name for s in model.states if s.mode == "walk" and s.name != walk_upright)
+    r = analyze(log, model.robot, walk_upright, walk_states, args.distance_m)
+    print(json.dumps(r, indent=2, sort_keys=True) if args.json else _text(r), file=sys.stdout)
+    return 0

@@ -1,0 +1,87 @@
+"""Reading a telemetry log CSV back, with one clear sentence (file:line) for
+anything malformed."""
+from __future__ import annotations
+
+import csv
+import math
+
+from .errors import HostError
+
+REQUIRED = ("t_s", "mode", "state", "body_deg", "front_deg", "rear_deg", "front_target_deg",
+            "rear_target_deg", "front_duty", "rear_duty")
+NUMERIC = ("t_s", "body_deg", "front_deg", "rear_deg", "front_target_deg", "rear_target_deg",
+           "front_duty", "rear_duty", "unwrapped_deg", "turns")
+
+
+class Log:
+    def __init__(self, path, header, cols, lines):
+        self.path = path
+        self.header = header
+        self.cols = cols       # name -> list (floats for NUMERIC, str otherwise)
+        self.lines = lines     # file line number of each row
+
+    def __len__(self):
+        return len(self.lines)
+
+    def has(self, name):
+        return name in self.cols
+
+
+def load(path: str) -> Log:
+    try:
+        fh = open(path, encoding="utf-8", newline="")
+    except FileNotFoundError:
+        raise HostError(f"log {path} not found") from None
+    except IsADirectoryError:
+        raise HostError(f"log {path} is a directory, not a CSV file") from None
+    except OSError as exc:
+        raise HostError(f"cannot read log {path}: {exc.strerror}") from None
+    with fh:
+        try:
+            text = fh.read()
+        except UnicodeDecodeError as exc:
+            raise HostError(f"{path}: not a UTF-8 text CSV (byte {exc.start})") from None
+    reader = csv.reader(text.splitlines())
+    header = None
+    header_line = 0
+    rows, lines = [], []
+    for lineno, rec in enumerate(reader, start=1):
+        if not rec or (rec[0].startswith("#")):
+            continue   # blank lines and comments (the HIL's recordings have them)
+        if header is None:
+            header = [h.strip() for h in rec]
+            header_line = lineno
+            continue
+        if len(rec) != len(header):
+            raise HostError(f"{path}:{lineno}: expected {len(header)} fields as in the header "
+                            f"(line {header_line}), got {len(rec)}")
+        rows.append(rec)
+        lines.append(lineno)
+    if header is None:
+        raise HostError(f"{path}: the log is empty (no header line)")
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise HostError(f"{path}:{header_line}: missing column(s) {', '.join(missing)}; "
+                        f"a `w2r-host monitor --csv` log has them")
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise HostError(f"{path}:{header_line}: column(s) {', '.join(dup)} appear more than once")
+    if not rows:
+        raise HostError(f"{path}: the log has a header but no telemetry rows")
+    cols = {}
+    for j, name in enumerate(header):
+        if name in NUMERIC:
+            vals = []
+            for rec, lineno in zip(rows, lines):
+                s = rec[j].strip()
+                try:
+                    v = float(s)
+                except ValueError:
+                    raise HostError(f"{path}:{lineno}: column {name}: {s!r} is not a number") from None
+                if not math.isfinite(v):
+                    raise HostError(f"{path}:{lineno}: column {name}: {s!r} is not a finite number")
+                vals.append(v)
+            cols[name] = vals
+        else:
+            cols[name] = [rec[j].strip() for rec in rows]
+    return Log(path, header, cols, lines)
