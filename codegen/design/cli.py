@@ -1,0 +1,189 @@
+"""w2r-design: the paper's leg-design analysis on the command line.
+
+  w2r-design contour gait.yaml -o contour.png
+  w2r-design metrics gait.yaml [--json]
+  w2r-design search -n 6000 --seed 1 -o designs.csv --plot pareto.png
+  w2r-design suggest gait.yaml [--write-snippet FILE]
+
+User errors print one sentence naming the file or field and exit 2; no
+output file is left behind half-written (files go through a temporary name).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+
+from . import check, snippet
+from .spec import UserError, load
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="w2r-design", description="Leg-shape analysis (r_GP, J1, J2, states).")
+    sub = p.add_subparsers(dest="verb", required=True)
+
+    def spec_args(sp):
+        sp.add_argument("spec", help="gait.yaml with a geometry: section")
+        sp.add_argument("--resolution", type=float, default=None, metavar="DEG",
+                        help="sensor body-angle resolution, +-DEG (default: geometry.resolution_deg)")
+        sp.add_argument("--states", type=int, default=3, help="number of rolling states to propose (default 3)")
+
+    c = sub.add_parser("contour", help="moment-arm contour with the idealized trajectory")
+    spec_args(c)
+    c.add_argument("-o", "--output", required=True, help="PNG to write")
+    m = sub.add_parser("metrics", help="J1, J2, range of motion, maximum leg slope")
+    spec_args(m)
+    m.add_argument("--json", action="store_true", help="print JSON")
+    s = sub.add_parser("search", help="brute-force search over Algorithm 1 designs")
+    s.add_argument("-n", type=int, default=6000, help="number of designs (default 6000)")
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("-o", "--output", required=True, help="CSV to write")
+    s.add_argument("--plot", help="PNG of J1 vs J2 grouped by maximum leg radius")
+    s.add_argument("--reach", type=float, default=45.0, help="how far keypoints may go past the body, mm")
+    s.add_argument("--range", type=float, nargs=2, default=(-10.0, 45.0), metavar=("LO", "HI"),
+                   help="leg travel, deg (default -10 45)")
+    g = sub.add_parser("suggest", help="proposed rolling thresholds and leg targets")
+    spec_args(g)
+    g.add_argument("--write-snippet", metavar="FILE", help="write the states as a YAML snippet for gaits.roll")
+    return p
+
+
+def _analyse(args):
+    from .analysis import analyse
+    spec = load(args.spec)
+    if args.resolution is not None and not (0.5 <= args.resolution <= 90):
+        raise UserError(f"--resolution {args.resolution:g}: the sensor resolution must be 0.5 to 90 deg")
+    if not 1 <= args.states <= 8:
+        raise UserError(f"--states {args.states}: propose 1 to 8 rolling states")
+    try:
+        a = analyse(spec.geometry, spec.front_range, spec.rear_range, resolution_deg=args.resolution,
+                    n_states=args.states)
+    except ValueError as exc:
+        raise UserError(f"{spec.path}: {exc}") from None
+    return spec, a
+
+
+def _warnings(spec, a, out):
+    cycle = check.rolling_cycle(spec.doc)
+    if isinstance(cycle, str):
+        print(f"{spec.path}: note: {cycle}; the spec's thresholds were not checked", file=out)
+        return []
+    found = check.barriers(a, cycle)
+    for pos, msg in found:
+        print(f"{spec.path}:{pos[0]}:{pos[1]}: warning: {msg}", file=out)
+    if not found:
+        names = " -> ".join(f"{s.name} ({s.start_deg:g}..{s.end_deg:g})" for s in cycle)
+        print(f"{spec.path}: the spec's rolling states {names} keep r_GP <= 0 everywhere", file=out)
+    return found
+
+
+def _check_writable(path):
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise UserError(f"{path}: the folder {folder} does not exist")
+    if os.path.isdir(path):
+        raise UserError(f"{path}: is a folder, not a file")
+
+
+def _save_figure(path, draw):
+    """Draw into a temporary PNG beside the target, then rename it into place."""
+    _check_writable(path)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix=".w2r-design-", suffix=".png")
+    os.close(fd)
+    try:
+        draw(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def cmd_contour(args):
+    from . import plots
+    spec, a = _analyse(args)
+    _save_figure(args.output, lambda p: plots.contour(p, a, title=os.path.basename(spec.path)))
+    print(snippet.table(a.regions, a.resolution_deg))
+    _warnings(spec, a, sys.stdout)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_metrics(args):
+    spec, a = _analyse(args)
+    data = a.summary()
+    if args.json:
+        cycle = check.rolling_cycle(spec.doc)
+        data["spec_warnings"] = [] if isinstance(cycle, str) else [m for _, m in check.barriers(a, cycle)]
+        print(json.dumps(data, indent=2))
+        return 0
+    rf, rr = a.range_of_motion()
+    print(f"J1 = {a.J1:.1f} mm rad (mean moment arm {a.mean_arm:.2f} mm over one turn; negative helps)")
+    print(f"J2 = {a.J2:.3f} rad of leg rotation along the idealized trajectory (both legs)")
+    print(f"range of motion used: front {rf:.0f} deg, rear {rr:.0f} deg "
+          f"(mechanical {spec.front_range[1] - spec.front_range[0]:g} / {spec.rear_range[1] - spec.rear_range[0]:g} deg)")
+    print(f"max leg slope needed: {a.max_slope():.2f} deg of leg per deg of body "
+          f"(over windows >= {2 * a.resolution_deg:g} deg)")
+    return 0
+
+
+def cmd_suggest(args):
+    spec, a = _analyse(args)
+    print(snippet.table(a.regions, a.resolution_deg))
+    _warnings(spec, a, sys.stdout)
+    if args.write_snippet:
+        from .search import write_atomic
+        _check_writable(args.write_snippet)
+        write_atomic(args.write_snippet, snippet.yaml_snippet(a.regions, spec.path, a.resolution_deg))
+        print(f"wrote {args.write_snippet}")
+    return 0
+
+
+def cmd_search(args):
+    from . import search
+    if args.n < 1 or args.n > 1_000_000:
+        raise UserError(f"-n {args.n}: the number of designs must be 1 to 1000000")
+    if args.reach <= 0:
+        raise UserError(f"--reach {args.reach:g}: must be a positive length in mm")
+    lo, hi = args.range
+    if not lo < hi:
+        raise UserError(f"--range {lo:g} {hi:g}: the low end must be below the high end")
+    _check_writable(args.output)
+    if args.plot:
+        _check_writable(args.plot)
+    legs, table = search.run(args.n, args.seed, reach=args.reach, leg_range=(lo, hi))
+    front = search.pareto_front(table["J1_mm_rad"], table["J2_rad"])
+    if args.plot:
+        from . import plots
+        import numpy as np
+        r = table["r_max_mm"]
+        bins = np.arange(np.floor(r.min() / 20) * 20, r.max() + 20, 20)
+        _save_figure(args.plot, lambda p: plots.pareto(p, table, front, bins))
+    search.write_atomic(args.output, search.csv_text(table))
+    print(f"{args.n} designs (seed {args.seed}) -> {args.output}")
+    print("lower-bound front (J2 rad, J1 mm rad, mean arm mm, max radius mm):")
+    for i in front:
+        print(f"  #{int(i):<6} J2 {table['J2_rad'][i]:6.2f}  J1 {table['J1_mm_rad'][i]:8.1f}  "
+              f"arm {table['mean_arm_mm'][i]:6.1f}  r_max {table['r_max_mm'][i]:5.1f}")
+    if args.plot:
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:          # argparse already printed the usage line
+        return int(exc.code or 0) if exc.code in (0, None) else 2
+    verbs = {"contour": cmd_contour, "metrics": cmd_metrics, "search": cmd_search, "suggest": cmd_suggest}
+    try:
+        return verbs[args.verb](args)
+    except UserError as exc:
+        print(f"w2r-design: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
