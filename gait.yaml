@@ -156,3 +156,42 @@ gaits:
         targets: {front: 15, rear: 22}      # front partly retracts: CoM over rear
         transitions:
           - {to: A, when: "front_reached or t_state > 0.4"}
+
+geometry:
+  # Leg-shape analysis (w2r-design; paper Sections II.A-B and III.A, Fig.
+  # "leg-profile"). Body frame: origin at the body box centre, y forward, z up,
+  # millimetres. The rear leg is the front leg mirrored (y -> -y).
+  body_mm: {width: 60, height: 60}   # Section II.B: nominal 60 x 60 mm body
+  # CoM (y_G, z_G): the paper gives no numbers, only "modestly off center"
+  # (II.B) and "forward-shifted" (III.C). Chosen: 4 mm forward, 10 mm up. Under
+  # eqs. (2)-(3) a CoM shift adds a pure sinusoid to r_GP, so J1, J2 and the
+  # proposed states do not depend on it; it only moves the barriers.
+  com_mm: {y: 4, z: 10}
+  # Joints at (+-y_L, z_L): motors "mounted in pairs on top of the chassis"
+  # (IV.A); the numbers are ours: 12 mm either side of centre, 18 mm up.
+  joint_mm: {y: 12, z: 18}
+  resolution_deg: 15                 # III.B: accelerometer resolution +-15 deg
+  leg:
+    # r(phi) keypoints [phi_deg, r_mm]: phi measured at the joint from the
+    # forward axis, counter-clockwise positive, leg closed. Derived from Fig.
+    # "leg-profile": the upper part (phi >= 68) is the 70 mm circle centred
+    # between the shafts seen from the joint after opening 45 deg, so fully
+    # open legs form that circle over the top; the tip (105.5 deg) meets the
+    # mirrored leg on the centreline when closed; below, the radius grows
+    # steadily to the foot ("gradually increasing radius from the upper to
+    # lower part", II.B). Result: at least 35 mm from the shaft (paper: 32),
+    # at least 46 mm from the CoM (paper: 50), 110.6 x 113.1 mm closed (paper:
+    # 110 x 113 upright stance). The lower-part radii are our choice.
+    tip: free                        # not Algorithm 1's flat tip: the prototype was "adjusted"
+    keypoints:
+      - [-95.0, 70.0]                # F: foot, near the bottom centre
+      - [-76.9, 63.5]
+      - [-58.8, 57.4]
+      - [-40.6, 51.8]
+      - [-22.5, 46.7]
+      - [-4.4, 42.2]                 # forward-most region (length 110.6 mm)
+      - [13.8, 38.4]
+      - [31.9, 35.5]
+      - [68.5, 38.0]                 # from here on: the 70 mm open circle
+      - [87.0, 41.9]
+      - [105.5, 44.9]                # A: tip on the centreline, top 61 mm
