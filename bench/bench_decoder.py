@@ -1,0 +1,174 @@
+"""Decoder throughput on a 10^6-frame capture (one core), beside pymavlink.
+
+    python bench/bench_decoder.py [--frames N] [--mavlink-frames M] [--spec gait.yaml]
+
+The capture is what a monitor session sees: telemetry at the configured
+rate with an event now and then and an ack per heartbeat, fed in 64 KiB
+reads.  Three figures for our decoder:
+  frames  - sync search, header check, CRC, SEQ accounting (FrameDecoder.feed)
+  fields  - the same plus struct-unpacking every payload into its fields
+            (what pymavlink's parser does for every message)
+  rows    - the same plus CSV row formatting (the monitor's --csv path),
+            on a tenth of the capture
+pymavlink (when it is installed) parses an equivalent MAVLink 2 stream of
+HIGHRES_IMU messages (62-byte payload, like our 56-byte telemetry) with
+parse_buffer in the same run; otherwise its published figure of about
+100k packets/s is quoted for scale.  Figures only: nothing here asserts.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+def _import_w2r():
+    try:
+        import w2r.host  # noqa: F401
+    except ImportError:
+        # Running from a checkout without `pip install -e .`: map w2r.* the
+        # way pyproject.toml does, in a scratch directory.
+        import tempfile
+        base = tempfile.mkdtemp(prefix="w2rpath-")
+        os.makedirs(os.path.join(base, "w2r"))
+        open(os.path.join(base, "w2r", "__init__.py"), "w").close()
+        for d in ("codegen", "host", "hil"):
+            os.symlink(os.path.join(ROOT, d), os.path.join(base, "w2r", d))
+        sys.path.insert(0, base)
+
+
+def capture(layout, n_frames: int, seed: int = 7) -> bytes:
+    from w2r.host.framing import Encoder
+    rnd = random.Random(seed)
+    enc = Encoder(layout)
+    tel_fields = layout["messages"]["telemetry"]["fields"]
+    n_ctr = len(layout["counters"])
+    # A few hundred distinct telemetry frames reused: generating 10^6 frames
+    # with Python's struct would dominate the bench's own run time.
+    templates = []
+    for k in range(997):
+        vals = [k * 10, 2, 2, 4 + k % 3, 0, k % 1000, rnd.randint(-18000, 18000), -(k // 100), -2880,
+                rnd.randint(-1000, 4500), rnd.randint(-1000, 4500), 4500, 4500,
+                rnd.randint(-150, 150), rnd.randint(-150, 150)]
+        vals += [rnd.randint(-8000, 8000) for _ in range(6)] + [420, 0, 0, 0, 0] + [k % 50] * n_ctr
+        assert len(vals) == len(tel_fields)
+        templates.append(vals)
+    parts = []
+    for i in range(n_frames):
+        if i % 100 == 37:
+            parts.append(enc.encode("event", i * 10, 4, 5, 2, -3000))
+        elif i % 100 == 71:
+            parts.append(enc.encode("ack", 0x86, i & 0xFF, 0))
+        else:
+            parts.append(enc.encode("telemetry", *templates[i % len(templates)]))
+    return b"".join(parts)
+
+
+def chunks(data: bytes, size: int = 65536):
+    return [data[i:i + size] for i in range(0, len(data), size)]
+
+
+def bench_frames(layout, pieces):
+    from w2r.host.framing import FrameDecoder
+    dec = FrameDecoder(layout)
+    n = 0
+    t0 = time.perf_counter()
+    for p in pieces:
+        n += len(dec.feed(p))
+    return n, time.perf_counter() - t0, dec.stats
+
+
+def bench_fields(layout, pieces):
+    from w2r.host.framing import FrameDecoder
+    dec = FrameDecoder(layout)
+    unpackers = {m.id: m.struct.unpack for m in dec.msgs.values()}
+    n = 0
+    t0 = time.perf_counter()
+    for p in pieces:
+        for f in dec.feed(p):
+            unpackers[f.type](f.payload)
+            n += 1
+    return n, time.perf_counter() - t0
+
+
+def bench_rows(layout, pieces):
+    from w2r.host.framing import FrameDecoder
+    from w2r.host.rows import RowMaker
+    dec = FrameDecoder(layout)
+    rm = RowMaker(layout)
+    n = 0
+    t0 = time.perf_counter()
+    for p in pieces:
+        for f in dec.feed(p):
+            if f.name == "telemetry":
+                ",".join(rm.row(f.seq, f.payload))
+            n += 1
+    return n, time.perf_counter() - t0
+
+
+def bench_mavlink(n_frames: int):
+    try:
+        from pymavlink.dialects.v20 import common as mav
+    except Exception:  # not installed (or broken): quote the published figure
+        return None
+    m = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    templates = []
+    for k in range(997):
+        msg = mav.MAVLink_highres_imu_message(k * 1000, 0.1 * k, 0.2, 9.8, 0.01 * k, 0.02, 0.03, 0.2, 0.3, 0.4,
+                                              1013.0, 0.1, 120.0, 25.0, 0x1FFF)
+        templates.append(msg.pack(m))
+    data = b"".join(templates[i % len(templates)] for i in range(n_frames))
+    parser = mav.MAVLink(None)
+    parser.robust_parsing = True
+    n = 0
+    t0 = time.perf_counter()
+    for p in chunks(data):
+        got = parser.parse_buffer(p)
+        if got:
+            n += len(got)
+    return n, time.perf_counter() - t0, len(data)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=1_000_000)
+    ap.add_argument("--mavlink-frames", type=int, default=None,
+                    help="frames for the pymavlink run (default: the same as --frames)")
+    ap.add_argument("--spec", default=os.path.join(ROOT, "gait.yaml"))
+    args = ap.parse_args(argv)
+    _import_w2r()
+    from w2r.codegen import load_spec
+    from w2r.codegen.protocol import layout_dict
+
+    layout = layout_dict(load_spec(args.spec))
+    data = capture(layout, args.frames)
+    pieces = chunks(data)
+    print(f"capture: {args.frames} frames, {len(data) / 1e6:.1f} MB, fed in 64 KiB reads (one core)")
+    n, dt, stats = bench_frames(layout, pieces)
+    assert n == args.frames and stats.crc_errors == 0 and stats.lost == 0, stats.as_dict()
+    print(f"w2r FrameDecoder  frames: {n / dt / 1e3:8.0f}k frames/s  ({dt:.2f} s, {len(data) / dt / 1e6:.0f} MB/s)")
+    n, dt = bench_fields(layout, pieces)
+    print(f"w2r FrameDecoder  fields: {n / dt / 1e3:8.0f}k frames/s  ({dt:.2f} s, every payload unpacked)")
+    tenth = pieces[:max(1, len(pieces) // 10)]
+    n, dt = bench_rows(layout, tenth)
+    print(f"w2r decode + CSV  rows:   {n / dt / 1e3:8.0f}k frames/s  ({n} frames)")
+    mf = args.mavlink_frames or args.frames
+    r = bench_mavlink(mf)
+    if r is None:
+        print("pymavlink: not installed here; its published parser figure is about 100k packets/s")
+    else:
+        n, dt, size = r
+        import pymavlink
+        ver = getattr(pymavlink, "__version__", "")
+        print(f"pymavlink {ver} parse_buffer: {n / dt / 1e3:5.0f}k packets/s  ({n} HIGHRES_IMU, "
+              f"{size / 1e6:.1f} MB, {dt:.2f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
