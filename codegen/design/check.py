@@ -53,12 +53,18 @@ def _holds(intervals, th):
     return any(lo < th < hi for lo, hi in intervals)
 
 
-def _first_hit(intervals, entry_deg, step=0.5):
-    """Body angle at which the guard first holds, rolling forward from entry."""
+def _first_hit(intervals, entry_deg, step=0.25):
+    """Body angle at which the guard first holds, rolling forward from entry.
+
+    Scans downwards, then snaps to the bound that was crossed (the interval's
+    upper end, or +180 when the roll wrapped into it past -180).
+    """
     for k in range(1, int(360 / step) + 1):
         th = ((entry_deg - k * step + 180.0) % 360.0) - 180.0
         if _holds(intervals, th):
-            return th
+            for lo, hi in intervals:
+                if lo < th < hi:
+                    return float(hi) if np.isfinite(hi) and hi - th <= step + 1e-9 else 180.0
     return None
 
 

@@ -160,6 +160,15 @@ def r_gp(robot, grid, n_alpha=1440, refine=True, with_contact=False):
     box_low = zb[..., None] < z_leg
     y_contact = np.where(box_low, yb[..., None], y_leg)
     out = y_contact - yG[..., None]
+    # Both legs on the ground at once (closed legs standing upright, tips
+    # meeting upside down): the body pivots about the contact on the side the
+    # CoM leans to, and does not move while the CoM is between the two. This
+    # keeps r_GP exactly mirror-symmetric instead of favouring one leg.
+    tie = (np.abs(zf4 - zr4) <= 1e-6) & ~box_low
+    if tie.any():
+        lo = np.minimum(yf4, yr4) - yG[..., None]
+        hi = np.maximum(yf4, yr4) - yG[..., None]
+        out = np.where(tie, np.clip(0.0, lo, hi), out)
     if with_contact:
         who = np.where(box_low, 2, np.where(front_low, 0, 1))
         return out, who
