@@ -1,12 +1,18 @@
 """Native build of the unmodified firmware against the Arduino shim.
 
-The firmware sources (``firmware/src/main.cpp``, ``firmware/src/generated/
-*.cpp``, ``firmware/lib/w2r_core/src/*.cpp``) and the shim and models in
-``hil/native/*.cpp`` are compiled with the host g++ into one shared library,
-cached under ``build/hil/<hash>/`` where the hash covers every source and
-header in the include path, the flags and the compiler version: any change
-to the spec (the generated files), a source or a flag gives a new build, and
-an unchanged tree is never rebuilt.
+The firmware sources (``firmware/src/main.cpp``, ``firmware/lib/w2r_core/
+src/*.cpp``), the tables generated from the spec being emulated, and the shim
+and models in ``hil/native/*.cpp`` are compiled with the host g++ into one
+shared library, cached under ``build/hil/<hash>/`` where the hash covers every
+source and header in the include path, the flags and the compiler version:
+any change to the spec, a source or a flag gives a new build, and an
+unchanged tree is never rebuilt.
+
+The generated files are rendered from the spec (``w2r.codegen``) into the
+cache rather than taken from ``firmware/src/generated``: ``--gait other.yaml``
+must emulate a firmware built for that spec, and the checked-in copy may be
+stale. Their directory comes first in the include path, so a core module's
+``#include "w2r_config.h"`` finds them.
 
 Variants: ``normal`` (-O2) and ``asan`` (AddressSanitizer + UBSan; Python
 must run with libasan preloaded, see :func:`sanitizer_env`).
@@ -53,19 +59,54 @@ def cache_root(root=None):
     return Path(env) if env else (root or repo_root()) / "build" / "hil"
 
 
-def include_dirs(root):
-    # The shim comes first so <Arduino.h> and <SPI.h> resolve to it.
-    return [NATIVE_DIR, root / "firmware" / "src", root / "firmware" / "src" / "generated",
-            root / "firmware" / "lib" / "w2r_core" / "src"]
+def include_dirs(root, generated):
+    # The shim comes first so <Arduino.h> and <SPI.h> resolve to it; the
+    # spec's generated files before the checked-in ones.
+    return [NATIVE_DIR, generated, root / "firmware" / "src", root / "firmware" / "lib" / "w2r_core" / "src"]
 
 
-def firmware_sources(root):
+def firmware_sources(root, generated):
     fw = root / "firmware"
     main = fw / "src" / "main.cpp"
     if not main.is_file():
         raise BuildError("%s not found: the firmware is not there to build" % main)
-    return ([main] + sorted((fw / "src" / "generated").glob("*.cpp"))
+    return ([main] + sorted(generated.glob("*.cpp"))
             + sorted((fw / "lib" / "w2r_core" / "src").glob("*.cpp")))
+
+
+def generate(spec_path, root):
+    """Render the spec's firmware files into the cache; returns their directory.
+
+    The directory is named by a hash of the rendered text, so equal specs
+    share it and it never changes under a running build.
+    """
+    from w2r.codegen import load_spec
+    from w2r.codegen.render import render_all
+    model = load_spec(str(spec_path))
+    files, _, _ = render_all(model, os.path.basename(str(spec_path)))
+    h = hashlib.sha256()
+    for name in sorted(files):
+        h.update(name.encode() + b"\0" + files[name].encode() + b"\0")
+    out = cache_root(root) / ("gen-" + h.hexdigest()[:20]) / "generated"
+    if not out.is_dir():
+        out.parent.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".tmp-gen-", dir=out.parent.parent))
+        try:
+            (tmp / "generated").mkdir()
+            for name, text in files.items():
+                (tmp / "generated" / name).write_text(text, encoding="utf-8")
+            try:
+                os.replace(tmp, out.parent)
+            except OSError:
+                if not out.is_dir():  # lost a race to an identical writer: fine
+                    raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def default_spec(root=None):
+    return (root or repo_root()) / "gait.yaml"
 
 
 def shim_sources():
@@ -103,16 +144,23 @@ def build_key(sources, headers, flags, root):
     return h.hexdigest()[:20]
 
 
-def build(variant="normal", sketch=False, root=None, jobs=None, verbose=False):
+def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbose=False):
     """Build (or find in the cache) the HIL library; returns its path.
 
+    spec: the gait YAML whose tables the firmware is built with (default:
+    the repository's gait.yaml; raises w2r.codegen.SpecInvalid if invalid).
     sketch=True builds the shim self-test sketch instead of the firmware.
     """
     if variant not in VARIANTS:
         raise BuildError("unknown build variant %r (use %s)" % (variant, ", ".join(VARIANTS)))
     root = Path(root) if root else repo_root()
-    sources = shim_sources() + (sorted(SKETCH_DIR.glob("*.cpp")) if sketch else firmware_sources(root))
-    incs = [NATIVE_DIR, SKETCH_DIR] if sketch else include_dirs(root)
+    if sketch:
+        sources = shim_sources() + sorted(SKETCH_DIR.glob("*.cpp"))
+        incs = [NATIVE_DIR, SKETCH_DIR]
+    else:
+        gen = generate(spec or default_spec(root), root)
+        sources = shim_sources() + firmware_sources(root, gen)
+        incs = include_dirs(root, gen)
     flags = COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % d for d in incs]
     key_flags = COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % _rel(d, root) for d in incs]
     key = build_key(sources, _headers(incs), key_flags, root)
@@ -205,10 +253,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description="Build the HIL library (cached).")
     ap.add_argument("--variant", choices=sorted(VARIANTS), default="normal")
     ap.add_argument("--sketch", action="store_true", help="build the shim self-test sketch")
+    ap.add_argument("--gait", help="spec to build the firmware for (default: gait.yaml)")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     try:
-        print(build(args.variant, sketch=args.sketch, verbose=args.verbose))
+        print(build(args.variant, sketch=args.sketch, spec=args.gait, verbose=args.verbose))
     except BuildError as e:
         print("w2r-hil build: %s" % e, file=sys.stderr)
         return 1

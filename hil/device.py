@@ -119,7 +119,7 @@ TX_RING = 63    # megaAVR core: SERIAL_TX_BUFFER_SIZE 64, one slot kept free
 RX_RING = 63
 
 
-def config_from_spec(model, step_us=25, loop=False, plant=None, initial_deg=(0.0, 0.0)):
+def config_from_spec(model, step_us=50, loop=False, plant=None, initial_deg=(0.0, 0.0)):
     """HilConfig for a validated w2r.codegen model (pins, rates, plant)."""
     from w2r.codegen.board import BOARDS
     p = dict(PLANT_DEFAULTS)
@@ -175,6 +175,7 @@ def _bind(lib):
         "hil_error": (ctypes.c_char_p, []),
         "hil_serial_write": (u64, [ctypes.c_char_p, u64]),
         "hil_serial_read": (u64, [ctypes.c_char_p, u64]),
+        "hil_serial_pending": (u64, []),
         "hil_clock_state": (None, [ctypes.POINTER(ClockState)]),
         "hil_leg_state": (None, [c_int, ctypes.POINTER(LegState)]),
         "hil_serial_stats": (None, [ctypes.POINTER(SerialStats)]),
@@ -226,7 +227,7 @@ class Device:
         self.loop = bool(config.recording_loop)
 
     @classmethod
-    def from_spec(cls, recording, model, variant="normal", sketch=False, loop=False, step_us=25,
+    def from_spec(cls, recording, model, variant="normal", sketch=False, loop=False, step_us=50,
                   plant=None):
         lib = hilbuild.build(variant, sketch=sketch)
         return cls(recording, config_from_spec(model, step_us=step_us, loop=loop, plant=plant), str(lib))
@@ -253,10 +254,14 @@ class Device:
     def write(self, data):
         return self.lib.hil_serial_write(bytes(data), len(data))
 
-    def read(self, max_bytes=1 << 20):
-        buf = ctypes.create_string_buffer(max_bytes)
-        n = self.lib.hil_serial_read(buf, max_bytes)
-        return buf.raw[:n]
+    def read(self):
+        """Everything the firmware has put on the wire since the last read."""
+        n = self.lib.hil_serial_pending()
+        if not n:
+            return b""
+        buf = ctypes.create_string_buffer(n)
+        self.lib.hil_serial_read(buf, n)
+        return buf.raw
 
     # -- introspection
     def clock(self):

@@ -107,6 +107,7 @@ const char* hil_error(void);
  * host bytes are those that have left the TX ring by now. */
 uint64_t hil_serial_write(const uint8_t* data, uint64_t n);
 uint64_t hil_serial_read(uint8_t* buf, uint64_t max);
+uint64_t hil_serial_pending(void);  /* bytes hil_serial_read would return now */
 
 /* Introspection for tests and the CLI. */
 void hil_clock_state(HilClockState* out);

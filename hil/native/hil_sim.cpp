@@ -213,7 +213,9 @@ void world_step(uint64_t t) {
         LegPlant& leg = W.legs[i];
         const HilLegConfig& c = leg.cfg;
         DriverInputs in = {stby, driver_level(c.in1_pin), driver_level(c.in2_pin), pwm_duty(c.pwm_pin)};
+        const bool was_moving = leg.moving();
         leg.step(in, dt);
+        if (!was_moving && !leg.moving()) continue;  // held by stiction: no edges
         if (leg.stuck_at_us >= 0 && t >= static_cast<uint64_t>(leg.stuck_at_us)) continue;
         const int32_t target = leg.target_counts();
         while (leg.counts != target) {
@@ -234,6 +236,7 @@ void world_step(uint64_t t) {
 void advance_to(uint64_t t) {
     const uint64_t step = W.cfg.step_us;
     while (W.world + step <= t) world_step(W.world + step);
+    if (W.now == t) return;  // the last world step ended exactly here
     W.now = t;
     imu_update();
     serial_update();
@@ -554,20 +557,21 @@ static int guarded(void (*fn)()) {
 
 int hil_setup(void) { return guarded(setup); }
 
-static void one_loop() {
-    ++W.loop_calls;
-    loop();
-}
-
 int hil_run_until(uint64_t t_us) {
     if (!W.inited || W.dead) {
         if (!W.dead) fail("hil_init was not called");
         return -1;
     }
+    // One escape point for the whole run (setjmp per loop() would cost a
+    // good share of a step).
+    if (setjmp(W.escape)) return -1;
     const uint64_t step = W.cfg.step_us;
     while (W.now + step <= t_us) {
         advance_to(W.now + step);
-        if (guarded(one_loop) != 0) return -1;
+        W2R_ENTER_FIRMWARE();
+        ++W.loop_calls;
+        loop();
+        W.in_fw = false;
     }
     return 0;
 }
@@ -588,6 +592,8 @@ uint64_t hil_serial_read(uint8_t* buf, uint64_t max) {
     while (n < max && !W.tx_wire.empty()) buf[n++] = W.tx_wire.pop();
     return n;
 }
+
+uint64_t hil_serial_pending(void) { return W.tx_wire.size(); }
 
 void hil_clock_state(HilClockState* out) {
     out->now_us = W.now;

@@ -17,16 +17,25 @@ const double DEG = 3.14159265358979323846 / 180.0;
 void LegPlant::configure(const HilLegConfig& c, double vbat) {
     cfg = c;
     battery_v = vbat;
-    angle = c.initial_deg * DEG;
+    angle = angle0_ = c.initial_deg * DEG;
     rate = 0.0;
+    inv_inertia_ = 1.0 / (c.leg_inertia + c.motors * c.rotor_inertia * c.gear_ratio * c.gear_ratio);
+    inv_w0_ = 1.0 / (c.no_load_dps * DEG);
+    inv_rated_v_ = 1.0 / c.rated_v;
+    tau_stall_ = c.stall_torque_nm * c.motors;
+    lo_ = c.min_deg * DEG;
+    hi_ = c.max_deg * DEG;
+    counts_per_rad_ = c.encoder_sign * c.counts_per_rev / (2.0 * 3.14159265358979323846);
     min_seen = max_seen = angle;
     counts = target_counts();
 }
 
 int32_t LegPlant::target_counts() const {
     // The encoder counts from where the leg was at power-up.
-    const double revs = (angle - cfg.initial_deg * DEG) / (2.0 * 3.14159265358979323846);
-    return static_cast<int32_t>(floor(cfg.encoder_sign * revs * cfg.counts_per_rev + 0.5));
+    // floor() without the libm call (this runs every step for both legs).
+    const double x = (angle - angle0_) * counts_per_rad_ + 0.5;
+    const int32_t i = static_cast<int32_t>(x);
+    return x < i ? i - 1 : i;
 }
 
 void LegPlant::step(const DriverInputs& in, double dt) {
@@ -53,21 +62,18 @@ void LegPlant::step(const DriverInputs& in, double dt) {
     }
     v = duty * battery_v;
 
-    const double w0 = cfg.no_load_dps * DEG;
-    const double tau_stall = cfg.stall_torque_nm * cfg.motors;
     // In leg coordinates: motor_sign maps forward drive to opening.
-    torque = connected ? tau_stall * (cfg.motor_sign * v / cfg.rated_v - rate / w0) : 0.0;
+    torque = connected ? tau_stall_ * (cfg.motor_sign * v * inv_rated_v_ - rate * inv_w0_) : 0.0;
     double tau = torque - cfg.viscous * rate;
-    const double lo = cfg.min_deg * DEG, hi = cfg.max_deg * DEG;
-    if (angle > hi) tau -= cfg.stop_stiffness * (angle - hi) + (rate > 0 ? cfg.stop_damping * rate : 0.0);
-    if (angle < lo) tau += cfg.stop_stiffness * (lo - angle) - (rate < 0 ? cfg.stop_damping * rate : 0.0);
+    if (angle > hi_) tau -= cfg.stop_stiffness * (angle - hi_) + (rate > 0 ? cfg.stop_damping * rate : 0.0);
+    if (angle < lo_) tau += cfg.stop_stiffness * (lo_ - angle) - (rate < 0 ? cfg.stop_damping * rate : 0.0);
 
-    const double inertia = cfg.leg_inertia + cfg.motors * cfg.rotor_inertia * cfg.gear_ratio * cfg.gear_ratio;
     if (rate == 0.0) {
         // Stiction: the leg stays put until the torque beats breakaway.
-        if (fabs(tau) > cfg.coulomb) rate = (tau - copysign(cfg.coulomb, tau)) / inertia * dt;
+        if (fabs(tau) <= cfg.coulomb) return;
+        rate = (tau - copysign(cfg.coulomb, tau)) * inv_inertia_ * dt;
     } else {
-        const double next = rate + (tau - copysign(cfg.coulomb, rate)) / inertia * dt;
+        const double next = rate + (tau - copysign(cfg.coulomb, rate)) * inv_inertia_ * dt;
         // Friction can stop the leg but never reverse it.
         rate = (next * rate < 0.0 && fabs(tau) <= cfg.coulomb) ? 0.0 : next;
     }

@@ -20,10 +20,11 @@ struct DriverInputs {
 class LegPlant {
 public:
     void configure(const HilLegConfig& c, double battery_v);
-    // Integrate one step; returns the quadrature position the mechanics
-    // now correspond to (the encoder model turns it into edges).
+    // Integrate one step (the encoder model then turns target_counts()
+    // into edges).
     void step(const DriverInputs& in, double dt_s);
     int32_t target_counts() const;
+    bool moving() const { return rate != 0.0; }
 
     HilLegConfig cfg;
     double battery_v = 7.4;
@@ -31,6 +32,10 @@ public:
     double duty = 0.0, torque = 0.0;
     int drive = DRIVE_STANDBY;
     double min_seen = 0.0, max_seen = 0.0;  // rad
+
+    // Derived once in configure(): the step runs 20k-50k times a second.
+    double inv_inertia_ = 1.0, inv_w0_ = 1.0, inv_rated_v_ = 1.0, tau_stall_ = 0.0, lo_ = 0.0, hi_ = 0.0;
+    double counts_per_rad_ = 0.0, angle0_ = 0.0;
 
     // Encoder emitted state.
     int32_t counts = 0;

@@ -174,12 +174,7 @@ void Lsm6ds3::set_odr(Stream& s, uint8_t code, uint64_t now_us) {
     // Samples sit on the grid k / ODR of virtual time; the first one is the
     // next grid point, so a run is reproducible whatever the set-up timing.
     s.next_k = odr10 ? now_us * odr10 / 10000000ULL + 1 : 0;
-}
-
-bool Lsm6ds3::due(const Stream& s, uint64_t now_us, uint64_t* t_us) const {
-    if (!s.odr10) return false;
-    *t_us = s.next_k * 10000000ULL / s.odr10;
-    return *t_us <= now_us;
+    schedule(s);
 }
 
 void Lsm6ds3::latch(bool gyro, const double v[6]) {
@@ -220,9 +215,8 @@ void Lsm6ds3::update(uint64_t now_us) {
     if (absent_byte >= 0 || !rec_) return;
     for (int pass = 0; pass < 2; ++pass) {
         Stream& s = pass ? g_ : xl_;
-        uint64_t t_us;
-        while (due(s, now_us, &t_us)) {
-            if (freeze_at_us >= 0 && t_us > static_cast<uint64_t>(freeze_at_us)) break;
+        while (s.odr10 && s.next_us <= now_us) {
+            if (freeze_at_us >= 0 && s.next_us > static_cast<uint64_t>(freeze_at_us)) break;
             double v[6];
             // Exactly Python's k / rate (rate_hz = odr10 / 10 is exact).
             if (!rec_->at(static_cast<double>(s.next_k) / (s.odr10 / 10.0), v)) {
@@ -232,6 +226,7 @@ void Lsm6ds3::update(uint64_t now_us) {
             latch(pass == 1, v);
             if (pass) ++g_samples; else ++xl_samples;
             ++s.next_k;
+            schedule(s);
         }
     }
 }

@@ -72,11 +72,12 @@ private:
     struct Stream {            // one sensor's sample clock
         uint32_t odr10 = 0;     // output data rate x 10 (0: power-down)
         uint64_t next_k = 0;    // index of the next sample on the k / odr grid
+        uint64_t next_us = 0;   // its time (cached: a 64-bit division per poll adds up)
     };
     void write_reg(uint8_t a, uint8_t v);
     uint8_t read_reg(uint8_t a);
     void set_odr(Stream& s, uint8_t code, uint64_t now_us);
-    bool due(const Stream& s, uint64_t now_us, uint64_t* t_us) const;
+    static void schedule(Stream& s) { s.next_us = s.odr10 ? s.next_k * 10000000ULL / s.odr10 : 0; }
     void latch(bool gyro, const double v[6]);
     void apply_pending(bool gyro);
 

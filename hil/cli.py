@@ -1,0 +1,141 @@
+"""w2r-hil: the unmodified firmware behind a pseudo-terminal, or headless.
+
+    w2r-hil serve --imu REC.csv [--gait gait.yaml] [--link PATH] [--speed X] [--loop]
+    w2r-hil run   --imu REC.csv [--gait gait.yaml] [--mode roll|walk|stop] --csv OUT.csv
+
+Both take ``--fault imu-absent|imu-freeze@T|encoder-stuck:front@T`` (repeat
+for several) and ``--serial-noise RATE`` (each byte on the link, either way,
+is corrupted or dropped with probability RATE; seeded, so runs repeat).
+
+Exit codes: 0 done, 1 the emulation itself failed (build error, firmware
+hang), 2 a bad argument, spec or recording (one sentence on stderr, no
+output file left behind).
+"""
+
+import argparse
+import os
+import re
+import sys
+
+from . import build as hilbuild
+from .recording import MODES, RecordingError, load
+
+PROG = "w2r-hil"
+
+
+class UsageError(Exception):
+    """A user error: printed as one sentence, exit 2."""
+
+
+def _fault(text):
+    """Parse one --fault value into (kind, leg, t_s)."""
+    if text == "imu-absent":
+        return ("imu-absent", None, None)
+    m = re.match(r"^imu-freeze@([0-9]+(?:\.[0-9]*)?)$", text)
+    if m:
+        return ("imu-freeze", None, float(m.group(1)))
+    m = re.match(r"^encoder-stuck:(front|rear)@([0-9]+(?:\.[0-9]*)?)$", text)
+    if m:
+        return ("encoder-stuck", m.group(1), float(m.group(2)))
+    raise argparse.ArgumentTypeError(
+        "%r is not a fault (use imu-absent, imu-freeze@SECONDS or encoder-stuck:front|rear@SECONDS)" % text)
+
+
+def _rate(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not a number" % text) from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError("%s is outside 0..1 (a probability per byte)" % text)
+    return v
+
+
+def _speed(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not a number" % text) from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError("the speed must be positive, not %s" % text)
+    return v
+
+
+def _mode(text):
+    m = re.match(r"^(stop|walk|roll)(?:@([0-9]+(?:\.[0-9]*)?))?$", text)
+    if not m:
+        raise argparse.ArgumentTypeError("%r is not a mode (use %s, optionally @SECONDS)"
+                                         % (text, "|".join(MODES)))
+    return (float(m.group(2) or 0.0), m.group(1))
+
+
+def parser():
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="verb", required=True)
+
+    def common(p):
+        p.add_argument("--imu", required=True, metavar="REC.csv", help="IMU recording to replay")
+        p.add_argument("--gait", metavar="SPEC.yaml", help="gait spec (default: the repository's gait.yaml)")
+        p.add_argument("--loop", action="store_true", help="repeat the recording instead of ending with it")
+        p.add_argument("--fault", action="append", type=_fault, default=[], metavar="FAULT",
+                       help="imu-absent | imu-freeze@T | encoder-stuck:front|rear@T (repeatable)")
+        p.add_argument("--serial-noise", type=_rate, default=0.0, metavar="RATE",
+                       help="probability per byte of corrupting or dropping it on the link")
+        p.add_argument("--seed", type=int, default=1, help="seed of the serial noise (default 1)")
+        p.add_argument("--sanitize", action="store_true",
+                       help="use the AddressSanitizer + UBSan build (slower)")
+        # The shim self-test sketch instead of the firmware (tests of the pty
+        # plumbing; the sketch echoes what it receives).
+        p.add_argument("--self-test-sketch", action="store_true", help=argparse.SUPPRESS)
+
+    s = sub.add_parser("serve", help="serve the emulated robot on a pseudo-terminal, in (scaled) real time")
+    common(s)
+    s.add_argument("--link", metavar="PATH", help="also make PATH a symlink to the device")
+    s.add_argument("--speed", type=_speed, default=1.0, metavar="X", help="virtual seconds per wall second")
+
+    r = sub.add_parser("run", help="run headless, as fast as possible, and write the telemetry log")
+    common(r)
+    r.add_argument("--mode", action="append", type=_mode, default=[], metavar="MODE[@T]",
+                   help="mode request(s) to send (default: the recording's '# modes:' line)")
+    r.add_argument("--csv", required=True, metavar="OUT.csv", help="telemetry log to write")
+    r.add_argument("--duration", type=float, metavar="S",
+                   help="virtual seconds to run (default: the recording's length; required with --loop)")
+    r.add_argument("--quiet", action="store_true", help="do not print the transitions")
+    return ap
+
+
+def _reexec_sanitized(argv):
+    """The ASan runtime must be preloaded: rerun this command under it."""
+    env = hilbuild.sanitizer_env()
+    env["W2R_HIL_SANITIZED"] = "1"
+    os.execvpe(sys.executable, [sys.executable, "-m", "w2r.hil.cli"] + list(argv), env)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser().parse_args(argv)
+    if args.sanitize and not os.environ.get("W2R_HIL_SANITIZED"):
+        try:
+            _reexec_sanitized(argv)
+        except hilbuild.BuildError as e:
+            print("%s: %s" % (PROG, e), file=sys.stderr)
+            return 1
+    from . import session
+    try:
+        recording = load(args.imu)
+        model, spec_path = session.load_model(args.gait)
+        if args.verb == "run":
+            if args.loop and args.duration is None:
+                raise UsageError("run --loop needs --duration (a looping recording never ends)")
+            return session.run(args, recording, model, spec_path)
+        return session.serve(args, recording, model, spec_path)
+    except (RecordingError, UsageError, session.SpecError) as e:
+        print("%s: %s" % (PROG, e), file=sys.stderr)
+        return 2
+    except (hilbuild.BuildError, session.EmulationError) as e:
+        print("%s: %s" % (PROG, e), file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,298 @@
+"""The two verbs of w2r-hil: ``run`` (headless, virtual time only) and
+``serve`` (a pseudo-terminal paced to the wall clock).
+
+Both wrap one :class:`Emulator`: the firmware library built for the spec,
+the recording, faults, and optional noise on the serial link.
+"""
+
+import errno
+import os
+import random
+import select
+import signal
+import sys
+import tempfile
+import termios
+import time
+import tty
+
+from . import build as hilbuild
+from .device import LEGS, Device, HilError, config_from_spec
+
+CHUNK_US = 10000        # virtual time between link polls in `run`
+SERVE_CHUNK_US = 2000   # and in `serve` (keeps the pty latency ~2 ms x speed)
+
+
+class SpecError(Exception):
+    """The spec does not load: its diagnostics (one line per error)."""
+
+
+class EmulationError(Exception):
+    """The emulation failed: firmware hang, build or protocol trouble."""
+
+
+def load_model(path=None):
+    from w2r.codegen import SpecInvalid, load_spec
+    path = path or str(hilbuild.default_spec())
+    if not os.path.isfile(path):
+        raise SpecError("%s: no such spec file" % path)
+    try:
+        return load_spec(path), path
+    except SpecInvalid as e:
+        raise SpecError(str(e).strip()) from None
+
+
+class Noise:
+    """Per-byte corruption / loss on one direction of the link (seeded)."""
+
+    def __init__(self, rate, seed):
+        self.rate = rate
+        self.rng = random.Random(seed)
+        self.dropped = self.corrupted = 0
+
+    def __call__(self, data):
+        if not self.rate or not data:
+            return data
+        out = bytearray()
+        rnd = self.rng.random
+        for b in data:
+            if rnd() < self.rate:
+                if rnd() < 0.5:
+                    self.dropped += 1
+                    continue
+                b ^= self.rng.randint(1, 255)
+                self.corrupted += 1
+            out.append(b)
+        return bytes(out)
+
+
+class Emulator:
+    """Firmware + models for one recording and spec, with faults and noise."""
+
+    def __init__(self, recording, model, spec_path, loop=False, faults=(), noise=0.0, seed=1,
+                 sanitize=False, sketch=False):
+        from w2r.codegen.protocol import layout_dict
+        self.model = model
+        self.layout = layout_dict(model)
+        lib = hilbuild.build("asan" if sanitize else "normal", sketch=sketch, spec=spec_path)
+        self.dev = Device(recording, config_from_spec(model, loop=loop), str(lib))
+        for kind, leg, t in faults:
+            if kind == "imu-absent":
+                self.dev.fault_imu_absent(0xFF)
+            elif kind == "imu-freeze":
+                self.dev.fault_imu_freeze(t)
+            elif kind == "encoder-stuck":
+                self.dev.fault_encoder_stuck(leg, t)
+        # Separate streams per direction: what one side sends never shifts
+        # the noise the other side sees.
+        self.down = Noise(noise, seed)
+        self.up = Noise(noise, seed + 1000003)
+        self.end_s = None if loop else self.dev.end_s
+
+    def setup(self):
+        try:
+            self.dev.setup()
+        except HilError as e:
+            raise EmulationError(str(e)) from None
+
+    def advance(self, t_us):
+        """Run to t_us; returns the device's bytes (after link noise)."""
+        try:
+            self.dev.run_until_us(t_us)
+        except HilError as e:
+            raise EmulationError(str(e)) from None
+        return self.up(self.dev.read())
+
+    def send(self, data):
+        self.dev.write(self.down(data))
+
+    def mode_frame(self, encoder, mode):
+        return encoder.encode("set_mode", list(self.layout["modes"]).index(mode))
+
+    def leg_ranges(self):
+        return {name: (self.dev.leg(i)["min_seen_deg"], self.dev.leg(i)["max_seen_deg"])
+                for i, name in enumerate(LEGS)}
+
+
+def _emulator(args, recording, model, spec_path):
+    return Emulator(recording, model, spec_path, loop=args.loop, faults=args.fault,
+                    noise=args.serial_noise, seed=args.seed, sanitize=args.sanitize,
+                    sketch=args.self_test_sketch)
+
+
+# ---------------------------------------------------------------- run
+
+
+def run(args, recording, model, spec_path, out=sys.stdout):
+    from w2r.host.framing import Encoder, FrameDecoder
+    from w2r.host.rows import RowMaker
+    emu = _emulator(args, recording, model, spec_path)
+    layout = emu.layout
+    schedule = sorted(args.mode) if args.mode else list(recording.modes)
+    duration = args.duration if args.duration is not None else recording.duration_s
+    end_us = int(round(duration * 1e6))
+    decoder = FrameDecoder(layout, directions=("device",))
+    rows = RowMaker(layout)
+    encoder = Encoder(layout)
+    states = list(layout["states"])
+    lines, transitions, identify = [], [], None
+    emu.setup()
+
+    def take(data):
+        nonlocal identify
+        for frame in decoder.feed(data):
+            if frame.name == "telemetry":
+                lines.append(",".join(rows.row(frame.seq, frame.payload)))
+            elif frame.name == "event":
+                v = decoder.values(frame)
+                transitions.append((v["t_ms"] / 1000.0, _name(states, v["from_state"]),
+                                    _name(states, v["to_state"])))
+            elif frame.name == "identify" and identify is None:
+                identify = decoder.values(frame)
+
+    # Poll on a fixed grid and send each mode request at its own time, so
+    # the byte stream depends on nothing but the inputs.
+    marks = sorted(set(list(range(CHUNK_US, end_us, CHUNK_US)) + [end_us]
+                       + [int(round(t * 1e6)) for t, _ in schedule if t * 1e6 < end_us]))
+    pending = [(int(round(t * 1e6)), m) for t, m in schedule]
+    t_now = 0
+    for mark in marks:
+        while pending and pending[0][0] <= t_now:
+            emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
+        take(emu.advance(mark))
+        t_now = mark
+    while pending and pending[0][0] <= t_now:  # a request exactly at the end
+        emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
+
+    if identify is not None and identify.get("spec_hash") != model.spec_hash:
+        raise EmulationError("the firmware announced spec hash %08x, the spec is %08x (stale build?)"
+                             % (identify.get("spec_hash"), model.spec_hash))
+    _write_atomic(args.csv, ",".join(rows.columns) + "\n" + "".join(line + "\n" for line in lines))
+    if not args.quiet:
+        for t, a, b in transitions:
+            print("%9.3f s  %-4s -> %s" % (t, a, b), file=out)
+        stats = emu.dev.serial_stats()
+        ranges = emu.leg_ranges()
+        print("%s: %d telemetry rows in %s, %d transitions, %.3f s virtual; link: %d crc errors, "
+              "%d frames lost; TX ring overflows %d; legs %s"
+              % ("w2r-hil run", len(lines), args.csv, len(transitions), duration,
+                 decoder.stats.crc_errors, decoder.stats.lost, stats["tx_overflows"],
+                 ", ".join("%s %.1f..%.1f deg" % (k, lo, hi) for k, (lo, hi) in ranges.items())),
+              file=out)
+    return 0
+
+
+def _name(table, i):
+    return table[i] if 0 <= i < len(table) else "?%d" % i
+
+
+def _write_atomic(path, text):
+    """Write the whole file or nothing: a failure leaves no partial log."""
+    directory = os.path.dirname(os.path.abspath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".w2r-hil-", dir=directory)
+    except OSError as e:
+        raise EmulationError("cannot write %s: %s" % (path, e.strerror)) from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except OSError as e:
+        os.unlink(tmp)
+        raise EmulationError("cannot write %s: %s" % (path, e.strerror)) from None
+
+
+# ---------------------------------------------------------------- serve
+
+
+class _Stop(Exception):
+    pass
+
+
+def open_pty():
+    """(master fd, slave fd, slave path) with the slave in raw mode, so bytes
+    pass unchanged even to a program that never configures the tty."""
+    master, slave = os.openpty()
+    tty.setraw(slave, termios.TCSANOW)
+    os.set_blocking(master, False)
+    return master, slave, os.ttyname(slave)
+
+
+def serve(args, recording, model, spec_path, out=sys.stdout):
+    emu = _emulator(args, recording, model, spec_path)
+    master, slave, path = open_pty()
+    link = args.link
+    if link:
+        try:
+            if os.path.islink(link):
+                os.unlink(link)
+            os.symlink(path, link)
+        except OSError as e:
+            os.close(master)
+            os.close(slave)
+            from .cli import UsageError
+            raise UsageError("cannot create the link %s: %s" % (link, e.strerror)) from None
+
+    def stop(signum, frame):
+        raise _Stop()
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    print("serial device: %s" % path, file=out, flush=True)
+    if link:
+        print("linked as: %s" % link, file=out, flush=True)
+    dropped = 0
+    try:
+        emu.setup()
+        start = time.monotonic()
+        t_us = 0
+        end_us = None if emu.end_s is None else int(emu.end_s * 1e6)
+        while end_us is None or t_us < end_us:
+            t_us += SERVE_CHUNK_US
+            if end_us is not None:
+                t_us = min(t_us, end_us)
+            data = emu.advance(t_us)
+            if data:
+                dropped += _write_some(master, data)
+            # Host -> device: whatever the program wrote to the pty.
+            wake = start + t_us / 1e6 / args.speed
+            while True:
+                timeout = wake - time.monotonic()
+                r, _, _ = select.select([master], [], [], max(0.0, timeout))
+                if r:
+                    try:
+                        chunk = os.read(master, 4096)
+                    except OSError as e:
+                        if e.errno in (errno.EAGAIN, errno.EIO):  # EIO: no program has it open
+                            chunk = b""
+                        else:
+                            raise
+                    if chunk:
+                        emu.send(chunk)
+                    elif timeout > 0:
+                        time.sleep(min(timeout, 0.002))
+                if time.monotonic() >= wake:
+                    break
+        print("end of recording at %.3f s" % (t_us / 1e6), file=out, flush=True)
+    except _Stop:
+        print("stopped", file=out, flush=True)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if link and os.path.islink(link):
+            os.unlink(link)
+        os.close(master)
+        os.close(slave)
+    return 0
+
+
+def _write_some(fd, data):
+    """Write what the pty takes; a full pty buffer (nobody reading) drops the
+    rest, as the USB bridge of a robot nobody listens to would. Returns the
+    number of bytes dropped."""
+    try:
+        n = os.write(fd, data)
+    except OSError as e:
+        if e.errno in (errno.EAGAIN, errno.EIO):
+            return len(data)
+        raise
+    return len(data) - n
