@@ -112,8 +112,12 @@ def rolling_cycle(doc):
     return f"the theta_G transitions from {start} do not come back to it"
 
 
-def barriers(analysis, cycle, margin_mm=0.0):
-    """Warnings: [(pos, message)] where a state's targets leave r_GP > margin."""
+def barriers(analysis, cycle, margin_mm=0.0, min_width_deg=2.0):
+    """Warnings: [(pos, message)] where a state's targets leave r_GP > margin.
+
+    Runs narrower than min_width_deg are single grid samples at a contact
+    hand-over (a tie between legs), not barriers a robot would feel.
+    """
     out = []
     th = np.degrees(analysis.grid.theta)
     fr, rr = np.degrees(analysis.grid.front), np.degrees(analysis.grid.rear)
@@ -133,7 +137,10 @@ def barriers(analysis, cycle, margin_mm=0.0):
         idx = idx[np.argsort((st.start_deg - th[idx]) % 360.0)]
         r = analysis.R[idx, ia, ib]
         bad = r > margin_mm
+        step = 360.0 / len(th)
         for run in _runs(bad):
+            if len(run) * step < min_width_deg:
+                continue
             seg = idx[run]
             k = seg[np.argmax(analysis.R[seg, ia, ib])]
             lo, hi = th[seg[0]], th[seg[-1]]

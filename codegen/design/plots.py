@@ -38,7 +38,7 @@ def contour(path, analysis, title="walk2roll leg design"):
         cs = ax.contourf(th, legs, m.T, levels=levels, cmap="viridis", extend="both")
         ax.contour(th, legs, m.T, levels=[0.0], colors="red", linewidths=0.8)
         ax.plot(th, traj, color=colour, lw=2.2, label="idealized trajectory (argmin r_GP)")
-        _states(ax, a.regions, "front" if legs is front else "rear")
+        _states(ax, a.regions, "front" if legs is front else "rear", legs[-1])
         ax.set_ylabel(f"{name} angle (deg)")
         ax.set_ylim(legs[0], legs[-1])
         ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
@@ -52,13 +52,15 @@ def contour(path, analysis, title="walk2roll leg design"):
     plt.close(fig)
 
 
-def _states(ax, regions, leg):
+def _states(ax, regions, leg, top):
     """Dashed step line of the discretised targets, with region labels."""
     for reg in regions:
         target = reg.front_deg if leg == "front" else reg.rear_deg
+        # labels of targets at the top of the range go under the line, inside the axes
+        va = "top" if target >= top - 4 else "bottom"
         for lo, hi in _spans(reg):
             ax.plot([hi, lo], [target, target], color="orange", lw=2.0, ls="--")
-            ax.text((lo + hi) / 2, target, reg.name, color="orange", ha="center", va="bottom", fontsize=9,
+            ax.text((lo + hi) / 2, target, reg.name, color="orange", ha="center", va=va, fontsize=9,
                     fontweight="bold")
         ax.axvline(reg.start_deg, color="orange", lw=0.7, ls=":")
 
