@@ -11,6 +11,11 @@ namespace {
 // Bytes taken from the serial port per loop pass: bounds the pass's time
 // (the RX ring holds 63; commands are a few bytes and rare).
 const uint8_t RX_BYTES_PER_PASS = 16;
+// A command answers with at most two frames (ACK + PARAM/IDENTIFY/EVENT);
+// one more slot stays free for a gait event. While the transmit queue is
+// fuller than that, commands wait in the serial RX ring instead of having
+// their answers dropped.
+const uint8_t TX_SLOTS_PER_COMMAND = 3;
 }  // namespace
 
 void Controller::count_rx_error() {
@@ -18,13 +23,18 @@ void Controller::count_rx_error() {
 }
 
 void Controller::service_rx() {
+    // Frames already buffered behind the last one (after garbage) first.
+    while (tx_.free_slots() >= TX_SLOTS_PER_COMMAND && rx_.next()) {
+        handle_command(rx_.type(), rx_.seq(), rx_.payload(), rx_.len());
+    }
     for (uint8_t n = 0; n < RX_BYTES_PER_PASS; ++n) {
+        if (tx_.free_slots() < TX_SLOTS_PER_COMMAND) return;
         int c = b_.serial_read();
         if (c < 0) return;
         if (!rx_.feed((uint8_t)c)) continue;
         do {
             handle_command(rx_.type(), rx_.seq(), rx_.payload(), rx_.len());
-        } while (rx_.next());
+        } while (tx_.free_slots() >= TX_SLOTS_PER_COMMAND && rx_.next());
     }
 }
 

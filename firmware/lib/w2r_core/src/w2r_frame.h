@@ -64,7 +64,7 @@ private:
 // sequence number counts frames actually handed to the ring.
 class TxLink {
 public:
-    static const uint8_t QUEUE_LEN = 4;
+    static const uint8_t QUEUE_LEN = 6;
     static const uint8_t QUEUED_PAYLOAD = 16;  // identify (the largest small frame) fits
 
     TxLink() : seq_(0), dropped_(0), head_(0), count_(0) {}
@@ -72,6 +72,7 @@ public:
     bool enqueue(uint8_t type, const uint8_t* payload, uint8_t len);
     void pump(Board& b);
     bool idle() const { return count_ == 0; }
+    uint8_t free_slots() const { return (uint8_t)(QUEUE_LEN - count_); }
     bool send_now(Board& b, uint8_t type, const uint8_t* payload, uint8_t len);
     void count_drop() {
         if (dropped_ != 0xFFFFu) ++dropped_;

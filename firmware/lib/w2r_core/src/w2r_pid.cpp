@@ -10,6 +10,9 @@ namespace {
 const int32_t TERM_CAP_Q12 = (int32_t)cfg::PWM_MAX * 2L * 4096L;
 const int32_t ERR_CAP = 8191;   // counts; several times any leg's travel
 const int32_t K_CAP = 1L << 24;  // largest native gain we keep
+// A count this far out is a broken encoder, not a position; clamping it
+// keeps target - measured and the derivative difference inside int32.
+const int32_t MEAS_CAP = 1L << 24;
 
 int32_t clamp32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }
 
@@ -73,6 +76,7 @@ void Pid::reset() {
 int32_t Pid::clamp_target(int32_t t) const { return clamp32(t, min_counts_, max_counts_); }
 
 int16_t Pid::update(int32_t target_counts, int32_t measured) {
+    measured = clamp32(measured, -MEAS_CAP, MEAS_CAP);
     if (!primed_) {
         prev_meas_ = measured;  // no derivative kick on the first tick
         primed_ = true;

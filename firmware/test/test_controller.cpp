@@ -1,0 +1,323 @@
+// Controller with a fake board: the safety supervisor (stall, IMU time-out,
+// IMU absent; each zeroes the duty, puts the driver in standby and forces
+// the stop state), commands and their ACKs, telemetry pacing and the
+// never-block rule for the transmit ring.
+#include <string.h>
+
+#include "check.h"
+#include "fake_board.h"
+#include "w2r_controller.h"
+
+using namespace w2r;
+using namespace w2r::proto;
+
+static FakeBoard board;
+
+struct Rx {
+    int n[256];
+    Ack last_ack;
+    Param last_param;
+    Telemetry last_tel;
+    Event last_event;
+    Identify last_identify;
+    int parsed = 0;
+    int seq_gaps = 0;
+    int last_seq = -1;
+};
+
+static void collect(Rx& r) {
+    memset(r.n, 0, sizeof r.n);
+    r.last_seq = -1;
+    r.seq_gaps = 0;
+    FrameParser p;
+    for (int i = 0; i < board.tx_len; ++i) {
+        if (!p.feed(board.tx[i])) continue;
+        do {
+            ++r.n[p.type()];
+            if (r.last_seq >= 0 && p.seq() != (uint8_t)(r.last_seq + 1)) ++r.seq_gaps;
+            r.last_seq = p.seq();
+            switch (p.type()) {
+                case MSG_ACK: decode(p.payload(), p.len(), r.last_ack); break;
+                case MSG_PARAM: decode(p.payload(), p.len(), r.last_param); break;
+                case MSG_TELEMETRY: decode(p.payload(), p.len(), r.last_tel); break;
+                case MSG_EVENT: decode(p.payload(), p.len(), r.last_event); break;
+                case MSG_IDENTIFY: decode(p.payload(), p.len(), r.last_identify); break;
+                default: break;
+            }
+        } while (p.next());
+    }
+    CHECK_EQ(p.errors(), 0);
+}
+
+static ImuRaw upright() {
+    ImuRaw s = {{0, 0, 0}, {0, 0, 0}};
+    s.accel[cfg::MOUNT_UP_AXIS] = (int16_t)(cfg::MOUNT_UP_SIGN * 8000);
+    return s;
+}
+
+// Run the loop for `us` of virtual time in 50 us passes; the IMU delivers
+// a sample every OUTER_PERIOD_US unless silent; the transmit ring drains at
+// the baud rate.
+static uint32_t next_sample = 0;
+static uint32_t drain_acc = 0;
+
+static void fresh() {
+    board.reset();
+    next_sample = 0;
+    drain_acc = 0;
+}
+
+static void run(Controller& c, uint32_t us, bool imu = true) {
+    uint32_t end = board.now_us + us;
+    while (board.now_us < end) {
+        board.now_us += 50;
+        if (imu && (int32_t)(board.now_us - next_sample) >= 0) {
+            board.imu_sample(upright());
+            next_sample = board.now_us + cfg::OUTER_PERIOD_US;
+        }
+        drain_acc += 50;
+        uint32_t us_per_byte = 10000000UL / cfg::BAUD;
+        while (drain_acc >= us_per_byte) {
+            drain_acc -= us_per_byte;
+            if (board.room < 63) ++board.room;
+        }
+        c.loop();
+        CHECK(board.room >= 0);
+    }
+}
+
+static void send(uint8_t type, uint8_t seq, const uint8_t* p, uint8_t n) {
+    uint8_t f[MAX_FRAME];
+    uint8_t len = build_frame(type, seq, p, n, f);
+    board.host_send(f, len);
+}
+
+static void boot_and_telemetry() {
+    fresh();
+    Controller c(board);
+    c.setup();
+    CHECK_EQ(c.fault(), FAULT_NONE);
+    CHECK(board.pins[cfg::STBY_PIN]);  // driver enabled
+    CHECK_EQ(board.regs[0x12], cfg::IMU_CTRL3_C);
+    CHECK_EQ(board.regs[0x10], cfg::IMU_CTRL1_XL);
+    CHECK_EQ(board.regs[0x11], cfg::IMU_CTRL2_G);
+    run(c, 1000000);
+    Rx r;
+    collect(r);
+    CHECK_EQ(r.n[MSG_IDENTIFY], 1);
+    CHECK_EQ(r.last_identify.spec_hash, cfg::SPEC_HASH);
+    CHECK_EQ(r.last_identify.fw_version, cfg::FW_VERSION);
+    // 1 s at TELEMETRY_HZ, give or take the first and last period.
+    CHECK(r.n[MSG_TELEMETRY] >= cfg::TELEMETRY_HZ - 1 && r.n[MSG_TELEMETRY] <= cfg::TELEMETRY_HZ);
+    CHECK_EQ(r.seq_gaps, 0);
+    CHECK_EQ(c.dropped(), 0);
+    CHECK(!board.overflow);
+    CHECK_EQ(r.last_tel.state, gait::STATE_STOP);
+    CHECK_EQ(r.last_tel.fault, FAULT_NONE);
+    CHECK(r.last_tel.t_ms >= 990 && r.last_tel.t_ms <= 1000);
+    CHECK_EQ(r.last_tel.az, 8000);
+    CHECK(r.last_tel.theta_cdeg == 0);
+    CHECK_EQ(r.last_tel.overruns, 0);
+}
+
+static void full_ring_drops_not_blocks() {
+    fresh();
+    Controller c(board);
+    c.setup();
+    board.tx_len = 0;
+    board.room = 10;  // the ring never has room for a telemetry frame
+    uint32_t end = board.now_us + 200000;
+    while (board.now_us < end) {
+        board.now_us += 50;
+        c.loop();
+    }
+    CHECK(c.dropped() >= 19);
+    CHECK(!board.overflow);
+    CHECK_EQ(board.tx_len, 0);
+}
+
+static void stall_trips() {
+    fresh();
+    Controller c(board);
+    c.setup();
+    uint8_t walk = gait::MODE_WALK;
+    send(MSG_SET_MODE, 1, &walk, 1);
+    // Encoders never move: the legs push at the output limit.
+    run(c, 100000);
+    CHECK_EQ(c.gait().state(), gait::STATE_A);
+    CHECK_EQ(c.duty(cfg::LEG_FRONT), cfg::DUTY_LIMIT_PWM);
+    run(c, cfg::STALL_US - 100000 + 20000);
+    CHECK(c.fault() == FAULT_STALL_FRONT || c.fault() == FAULT_STALL_REAR);
+    CHECK_EQ(c.duty(0), 0);
+    CHECK_EQ(c.duty(1), 0);
+    CHECK(!board.pins[cfg::STBY_PIN]);
+    CHECK_EQ(c.gait().state(), gait::STOP_STATE);
+    CHECK_EQ(c.req_mode(), gait::MODE_STOP);
+    // Latched: walking is refused until cleared.
+    send(MSG_SET_MODE, 2, &walk, 1);
+    run(c, 20000);
+    Rx r;
+    collect(r);
+    CHECK_EQ(r.last_ack.status, ACK_FAULT_ACTIVE);
+    CHECK(r.last_tel.fault == FAULT_STALL_FRONT || r.last_tel.fault == FAULT_STALL_REAR);
+    CHECK_EQ(r.last_tel.front_duty, 0);
+    CHECK(r.n[MSG_EVENT] >= 2);
+    uint16_t errs = c.rx_errors();
+    CHECK_EQ(errs, 1);
+    // Cleared: motors back on, holding where the legs are.
+    send(MSG_CLEAR_FAULT, 3, 0, 0);
+    run(c, 20000);
+    CHECK_EQ(c.fault(), FAULT_NONE);
+    CHECK(board.pins[cfg::STBY_PIN]);
+    CHECK_EQ(c.duty(0), 0);  // target = position: nothing to do
+}
+
+static void imu_timeout_trips() {
+    fresh();
+    Controller c(board);
+    c.setup();
+    run(c, 100000);
+    CHECK_EQ(c.fault(), FAULT_NONE);
+    run(c, cfg::IMU_TIMEOUT_US - 5000, false);
+    CHECK_EQ(c.fault(), FAULT_NONE);
+    run(c, 10000, false);
+    CHECK_EQ(c.fault(), FAULT_IMU_TIMEOUT);
+    CHECK(!board.pins[cfg::STBY_PIN]);
+    CHECK_EQ(c.duty(0), 0);
+    // Samples again + clear_fault: back to normal.
+    send(MSG_CLEAR_FAULT, 1, 0, 0);
+    run(c, 100000);
+    CHECK_EQ(c.fault(), FAULT_NONE);
+    CHECK(board.pins[cfg::STBY_PIN]);
+}
+
+static void imu_absent() {
+    fresh();
+    board.absent = true;
+    Controller c(board);
+    c.setup();
+    CHECK_EQ(c.fault(), FAULT_IMU_ABSENT);
+    CHECK(!board.pins[cfg::STBY_PIN]);
+    run(c, 50000, false);
+    CHECK_EQ(c.fault(), FAULT_IMU_ABSENT);  // not replaced by a time-out
+    send(MSG_CLEAR_FAULT, 1, 0, 0);
+    run(c, 20000, false);
+    Rx r;
+    collect(r);
+    CHECK_EQ(r.last_ack.status, ACK_FAULT_ACTIVE);
+    CHECK_EQ(c.fault(), FAULT_IMU_ABSENT);
+    // Wrong identity (another chip) is absent too.
+    fresh();
+    board.regs[0x0F] = 0x6C;
+    Controller d(board);
+    d.setup();
+    CHECK_EQ(d.fault(), FAULT_IMU_ABSENT);
+    // The TR-C identity is accepted.
+    fresh();
+    board.regs[0x0F] = 0x6A;
+    Controller e(board);
+    e.setup();
+    CHECK_EQ(e.fault(), FAULT_NONE);
+}
+
+static void commands() {
+    fresh();
+    Controller c(board);
+    c.setup();
+    run(c, 20000);
+    Rx r;
+
+    // set_param in range: ACK ok + PARAM readback with the new value.
+    uint8_t p[8];
+    SetParam sp;
+    sp.param = cfg::PARAM_PID_FRONT_KP;
+    sp.value = 0.2f;
+    send(MSG_SET_PARAM, 10, p, encode(sp, p));
+    run(c, 20000);
+    collect(r);
+    CHECK_EQ(r.last_ack.cmd_type, MSG_SET_PARAM);
+    CHECK_EQ(r.last_ack.cmd_seq, 10);
+    CHECK_EQ(r.last_ack.status, ACK_OK);
+    CHECK_EQ(r.last_param.param, cfg::PARAM_PID_FRONT_KP);
+    CHECK_NEAR(r.last_param.value, 0.2, 1e-6);
+
+    // Out of range (and NaN): rejected, old value reported, counted.
+    sp.value = cfg::PARAMS[cfg::PARAM_PID_FRONT_KP].hi * 2;
+    send(MSG_SET_PARAM, 11, p, encode(sp, p));
+    sp.value = NAN;
+    send(MSG_SET_PARAM, 12, p, encode(sp, p));
+    run(c, 30000);
+    collect(r);
+    CHECK_EQ(r.last_ack.status, ACK_OUT_OF_RANGE);
+    CHECK_EQ(r.last_param.status, ACK_OUT_OF_RANGE);
+    CHECK_NEAR(r.last_param.value, 0.2, 1e-6);
+    CHECK_EQ(c.rx_errors(), 2);
+
+    // Unknown parameter, bad mode, bad length, unknown command.
+    GetParam gp;
+    gp.param = cfg::PARAM_COUNT;
+    send(MSG_GET_PARAM, 13, p, encode(gp, p));
+    run(c, 20000);
+    collect(r);
+    CHECK_EQ(r.last_ack.status, ACK_UNKNOWN_PARAM);
+    uint8_t bad_mode = gait::MODE_COUNT;
+    send(MSG_SET_MODE, 14, &bad_mode, 1);
+    run(c, 20000);
+    collect(r);
+    CHECK_EQ(r.last_ack.status, ACK_BAD_MODE);
+    CHECK_EQ(c.req_mode(), gait::MODE_STOP);
+    send(MSG_SET_MODE, 15, p, 3);
+    run(c, 20000);
+    collect(r);
+    CHECK_EQ(r.last_ack.status, ACK_BAD_LENGTH);
+    send(0x7E, 16, 0, 0);
+    run(c, 20000);
+    collect(r);
+    CHECK_EQ(r.last_ack.status, ACK_UNKNOWN_COMMAND);
+    CHECK_EQ(r.last_ack.cmd_type, 0x7E);
+    CHECK_EQ(c.rx_errors(), 6);
+
+    // A corrupted frame is counted but not answered.
+    int acks = r.n[MSG_ACK];
+    uint8_t f[MAX_FRAME];
+    uint8_t walk = gait::MODE_WALK;
+    uint8_t n = build_frame(MSG_SET_MODE, 17, &walk, 1, f);
+    f[4] ^= 1;
+    board.host_send(f, n);
+    run(c, 20000);
+    collect(r);
+    CHECK_EQ(r.n[MSG_ACK], acks);
+    CHECK_EQ(c.rx_errors(), 7);
+    CHECK_EQ(c.req_mode(), gait::MODE_STOP);
+
+    // get_param, identify, heartbeat; then a valid mode change.
+    gp.param = cfg::PARAM_ESTIMATOR_TAU_S;
+    send(MSG_GET_PARAM, 18, p, encode(gp, p));
+    send(MSG_IDENTIFY_REQ, 19, 0, 0);
+    send(MSG_HEARTBEAT, 20, 0, 0);
+    send(MSG_SET_MODE, 21, &walk, 1);
+    run(c, 40000);
+    collect(r);
+    CHECK_NEAR(r.last_param.value, cfg::PARAMS[cfg::PARAM_ESTIMATOR_TAU_S].def, 1e-6);
+    CHECK_EQ(r.n[MSG_IDENTIFY], 2);
+    CHECK_EQ(r.last_ack.cmd_seq, 21);
+    CHECK_EQ(r.last_ack.status, ACK_OK);
+    CHECK_EQ(c.req_mode(), gait::MODE_WALK);
+    CHECK_EQ(c.gait().state(), gait::STATE_A);
+    CHECK_EQ(r.last_event.to_state, gait::STATE_A);
+    CHECK_EQ(r.last_tel.req_mode, gait::MODE_WALK);
+    CHECK_EQ(r.last_tel.mode, gait::MODE_WALK);
+    CHECK_EQ(r.last_tel.rx_errors, 7);
+    CHECK_EQ(r.seq_gaps, 0);
+    CHECK_EQ(c.dropped(), 0);
+}
+
+int main() {
+    boot_and_telemetry();
+    full_ring_drops_not_blocks();
+    stall_trips();
+    imu_timeout_trips();
+    imu_absent();
+    commands();
+    return test_report("controller");
+}

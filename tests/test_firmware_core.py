@@ -1,0 +1,109 @@
+"""Native unit tests of the firmware's portable core (firmware/lib/w2r_core).
+
+Each module has a small C++ program under firmware/test/; it is compiled with
+the HIL's warning flags (g++ -std=c++11 -Wall -Wextra -Werror) and again with
+AddressSanitizer + UndefinedBehaviorSanitizer, and must exit 0. Virtual time
+only: nothing here depends on the wall clock.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = ROOT / "firmware" / "lib" / "w2r_core" / "src"
+GEN = ROOT / "firmware" / "src" / "generated"
+TESTS = ROOT / "firmware" / "test"
+BUILD = ROOT / "build" / "firmware_test"
+CXX = os.environ.get("CXX", "g++")
+BASE = ["-std=c++11", "-Wall", "-Wextra", "-Werror", "-O1", "-g"]
+VARIANTS = {
+    "plain": ["-O2"],
+    "asan": ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"],
+}
+MODULES = ["estimator", "quadrature", "pid", "protocol", "gait", "controller"]
+
+
+def _require_cxx():
+    if shutil.which(CXX) is None:
+        if os.environ.get("W2R_REQUIRE_TOOLCHAINS") == "1":
+            pytest.fail(f"{CXX} not found and W2R_REQUIRE_TOOLCHAINS=1")
+        pytest.skip(f"{CXX} not found (install g++ to run the firmware core tests)")
+
+
+def build(module: str, variant: str) -> Path:
+    _require_cxx()
+    out = BUILD / variant / f"test_{module}"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    srcs = [str(TESTS / f"test_{module}.cpp")] + sorted(str(p) for p in CORE.glob("*.cpp")) + [str(GEN / "w2r_tables.cpp")]
+    cmd = [CXX, *BASE, *VARIANTS[variant], f"-I{CORE}", f"-I{GEN}", f"-I{TESTS}", *srcs, "-o", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, f"compile failed: {' '.join(cmd)}\n{r.stderr}"
+    return out
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize("module", MODULES)
+def test_core_module(module, variant):
+    exe = build(module, variant)
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1")
+    r = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120, env=env)
+    sys.stdout.write(r.stdout)
+    assert r.returncode == 0, f"{exe.name} ({variant}) failed:\n{r.stdout}\n{r.stderr}"
+    assert "0 failures" in r.stdout
+
+
+def _layout():
+    sys.path.insert(0, str(GEN))
+    try:
+        import w2r_protocol  # generated copy of the protocol layout
+        return w2r_protocol.LAYOUT
+    finally:
+        sys.path.pop(0)
+
+
+def _crc16(data: bytes) -> int:
+    crc = 0xFFFF
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def test_cpp_frames_decode_with_python_layout():
+    """The C++ framer's bytes are what the Python side expects: every message
+    type, its id, its payload size, the CRC and its byte order."""
+    import struct
+
+    exe = build("protocol", "plain")
+    r = subprocess.run([str(exe), "--dump"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    layout = _layout()
+    frames = {}
+    for line in r.stdout.splitlines():
+        name, _, hexs = line.partition(" ")
+        if name in layout["messages"]:
+            frames[name] = bytes.fromhex(hexs)
+    assert set(frames) == set(layout["messages"]), "a message type has no C++ round trip"
+    for name, f in frames.items():
+        spec = layout["messages"][name]
+        assert f[0] == layout["sync"]
+        n = f[1]
+        assert n == struct.calcsize(spec["format"]), name
+        assert f[2] == spec["id"], name
+        assert len(f) == 4 + n + 2
+        assert int.from_bytes(f[-2:], "little") == _crc16(f[1:-2]), name
+        struct.unpack(spec["format"], f[4:4 + n])
+    try:
+        from w2r.host.framing import FrameDecoder
+    except ImportError:
+        return
+    dec = FrameDecoder(layout)
+    got = dec.feed(b"".join(frames.values()))
+    assert [g.name for g in got] == list(frames)
