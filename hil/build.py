@@ -159,7 +159,9 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         incs = [NATIVE_DIR, SKETCH_DIR]
     else:
         gen = generate(spec or default_spec(root), root)
-        sources = shim_sources() + firmware_sources(root, gen)
+        # with_firmware/: probes that need the firmware's core (gait trace).
+        sources = (shim_sources() + sorted((NATIVE_DIR / "with_firmware").glob("*.cpp"))
+                   + firmware_sources(root, gen))
         incs = include_dirs(root, gen)
     flags = COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % d for d in incs]
     key_flags = COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % _rel(d, root) for d in incs]

@@ -95,6 +95,14 @@ class ClockState(ctypes.Structure):
     ]
 
 
+class GaitStep(ctypes.Structure):
+    _fields_ = [
+        ("now_ms", ctypes.c_uint32), ("theta_G", ctypes.c_int32), ("omega_G", ctypes.c_int32),
+        ("leg_deg", ctypes.c_int32 * 2), ("reached", ctypes.c_uint8 * 2), ("mode", ctypes.c_uint8),
+        ("state_before", ctypes.c_uint8), ("state_after", ctypes.c_uint8), ("t_state", ctypes.c_int32),
+    ]
+
+
 DRIVES = ("coast", "forward", "reverse", "brake", "standby")
 
 # Leg plant defaults, used where the spec's optional `plant:` section is
@@ -189,6 +197,15 @@ def _bind(lib):
         "hil_fault_encoder_stuck": (None, [c_int, i64]),
         "hil_set_input": (None, [c_int, c_int]),
     }
+    gait = {
+        "hil_gait_trace_enable": (None, [c_int]),
+        "hil_gait_trace_count": (u64, []),
+        "hil_gait_trace_read": (u64, [ctypes.POINTER(GaitStep), u64]),
+        "hil_gait_reset": (None, [ctypes.c_uint32]),
+        "hil_gait_step": (c_int, [ctypes.POINTER(GaitStep)]),
+    }
+    if hasattr(lib, "hil_gait_step"):  # not in the shim self-test build
+        sig.update(gait)
     for name, (res, args) in sig.items():
         fn = getattr(lib, name)
         fn.restype = res
@@ -307,3 +324,27 @@ class Device:
 
     def set_input(self, pin, level):
         self.lib.hil_set_input(pin, 1 if level else 0)
+
+    # -- gait engine probes (firmware builds only)
+    def trace_gait(self, on=True):
+        """Record every outer step of the firmware's gait engine from now on."""
+        self.lib.hil_gait_trace_enable(1 if on else 0)
+
+    def gait_trace(self):
+        """The recorded steps since the last call, as dicts."""
+        n = self.lib.hil_gait_trace_count()
+        buf = (GaitStep * max(n, 1))()
+        got = self.lib.hil_gait_trace_read(buf, n)
+        return [_struct_dict(buf[i]) for i in range(got)]
+
+    def gait_reset(self, now_ms=0):
+        """Restart the standalone engine (same tables, no firmware around it)."""
+        self.lib.hil_gait_reset(now_ms)
+
+    def gait_step(self, now_ms, theta, omega, legs, reached, mode):
+        """One standalone engine step; returns (state_before, state_after, t_state)."""
+        io = GaitStep(now_ms=now_ms, theta_G=theta, omega_G=omega, mode=mode)
+        io.leg_deg[0], io.leg_deg[1] = legs
+        io.reached[0], io.reached[1] = (1 if r else 0 for r in reached)
+        self.lib.hil_gait_step(ctypes.byref(io))
+        return io.state_before, io.state_after, io.t_state

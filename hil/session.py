@@ -123,61 +123,81 @@ def _emulator(args, recording, model, spec_path):
 # ---------------------------------------------------------------- run
 
 
-def run(args, recording, model, spec_path, out=sys.stdout):
+class Replay:
+    """What a headless replay produced: telemetry rows (CSV lines), state
+    transitions (t_s, from, to), the identify frame, link statistics."""
+
+    def __init__(self, columns):
+        self.columns = columns
+        self.lines = []
+        self.transitions = []
+        self.identify = None
+        self.link = None
+
+    def csv_text(self):
+        return ",".join(self.columns) + "\n" + "".join(line + "\n" for line in self.lines)
+
+
+def replay(emu, schedule, duration_s):
+    """Run emu from power-up for duration_s of virtual time, sending each
+    (t_s, mode) request of schedule at its time; decode what comes back."""
     from w2r.host.framing import Encoder, FrameDecoder
     from w2r.host.rows import RowMaker
-    emu = _emulator(args, recording, model, spec_path)
     layout = emu.layout
-    schedule = sorted(args.mode) if args.mode else list(recording.modes)
-    duration = args.duration if args.duration is not None else recording.duration_s
-    end_us = int(round(duration * 1e6))
     decoder = FrameDecoder(layout, directions=("device",))
     rows = RowMaker(layout)
     encoder = Encoder(layout)
     states = list(layout["states"])
-    lines, transitions, identify = [], [], None
+    result = Replay(rows.columns)
+    end_us = int(round(duration_s * 1e6))
     emu.setup()
 
     def take(data):
-        nonlocal identify
         for frame in decoder.feed(data):
             if frame.name == "telemetry":
-                lines.append(",".join(rows.row(frame.seq, frame.payload)))
+                result.lines.append(",".join(rows.row(frame.seq, frame.payload)))
             elif frame.name == "event":
                 v = decoder.values(frame)
-                transitions.append((v["t_ms"] / 1000.0, _name(states, v["from_state"]),
-                                    _name(states, v["to_state"])))
-            elif frame.name == "identify" and identify is None:
-                identify = decoder.values(frame)
+                result.transitions.append((v["t_ms"] / 1000.0, _name(states, v["from_state"]),
+                                           _name(states, v["to_state"])))
+            elif frame.name == "identify" and result.identify is None:
+                result.identify = decoder.values(frame)
 
     # Poll on a fixed grid and send each mode request at its own time, so
     # the byte stream depends on nothing but the inputs.
+    pending = sorted((int(round(t * 1e6)), m) for t, m in schedule)
     marks = sorted(set(list(range(CHUNK_US, end_us, CHUNK_US)) + [end_us]
-                       + [int(round(t * 1e6)) for t, _ in schedule if t * 1e6 < end_us]))
-    pending = [(int(round(t * 1e6)), m) for t, m in schedule]
+                       + [t for t, _ in pending if 0 < t < end_us]))
     t_now = 0
     for mark in marks:
         while pending and pending[0][0] <= t_now:
             emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
         take(emu.advance(mark))
         t_now = mark
-    while pending and pending[0][0] <= t_now:  # a request exactly at the end
-        emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
+    result.link = decoder.stats
+    return result
 
-    if identify is not None and identify.get("spec_hash") != model.spec_hash:
+
+def run(args, recording, model, spec_path, out=None):
+    out = out or sys.stdout
+    emu = _emulator(args, recording, model, spec_path)
+    schedule = sorted(args.mode) if args.mode else list(recording.modes)
+    duration = args.duration if args.duration is not None else recording.duration_s
+    result = replay(emu, schedule, duration)
+    ident = result.identify
+    if ident is not None and ident.get("spec_hash") != model.spec_hash:
         raise EmulationError("the firmware announced spec hash %08x, the spec is %08x (stale build?)"
-                             % (identify.get("spec_hash"), model.spec_hash))
-    _write_atomic(args.csv, ",".join(rows.columns) + "\n" + "".join(line + "\n" for line in lines))
+                             % (ident.get("spec_hash"), model.spec_hash))
+    _write_atomic(args.csv, result.csv_text())
     if not args.quiet:
-        for t, a, b in transitions:
+        for t, a, b in result.transitions:
             print("%9.3f s  %-4s -> %s" % (t, a, b), file=out)
         stats = emu.dev.serial_stats()
-        ranges = emu.leg_ranges()
         print("%s: %d telemetry rows in %s, %d transitions, %.3f s virtual; link: %d crc errors, "
               "%d frames lost; TX ring overflows %d; legs %s"
-              % ("w2r-hil run", len(lines), args.csv, len(transitions), duration,
-                 decoder.stats.crc_errors, decoder.stats.lost, stats["tx_overflows"],
-                 ", ".join("%s %.1f..%.1f deg" % (k, lo, hi) for k, (lo, hi) in ranges.items())),
+              % ("w2r-hil run", len(result.lines), args.csv, len(result.transitions), duration,
+                 result.link.crc_errors, result.link.lost, stats["tx_overflows"],
+                 ", ".join("%s %.1f..%.1f deg" % (k, lo, hi) for k, (lo, hi) in emu.leg_ranges().items())),
               file=out)
     return 0
 
@@ -218,7 +238,8 @@ def open_pty():
     return master, slave, os.ttyname(slave)
 
 
-def serve(args, recording, model, spec_path, out=sys.stdout):
+def serve(args, recording, model, spec_path, out=None):
+    out = out or sys.stdout
     emu = _emulator(args, recording, model, spec_path)
     master, slave, path = open_pty()
     link = args.link

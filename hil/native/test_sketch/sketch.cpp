@@ -30,6 +30,9 @@ uint16_t sk_blast;            // write this many bytes at once, ignoring room
 uint8_t sk_irq_off;           // leave loop() with interrupts disabled
 uint8_t sk_hang;              // spin on micros() forever (hang detection)
 uint8_t sk_stop_mode;         // 0: drive sk_duty, 1: standby low, 2: short brake
+uint8_t sk_oob;               // 1: write one past sk_spare (for ASan to catch)
+uint8_t sk_spare[4];
+int32_t sk_ub;                // nonzero: signed overflow (for UBSan to catch)
 }
 
 static uint8_t read_reg(uint8_t a) {
@@ -96,6 +99,11 @@ void setup() {
 
 void loop() {
     if (!sk_irq_off) interrupts();
+    if (sk_oob) {
+        uint8_t* volatile p = sk_spare;  // through a pointer: ASan's, not UBSan's, to find
+        p[3 + sk_oob] = 1;
+    }
+    if (sk_ub) sk_counts[0] = 2147483647 + sk_ub;  // signed overflow when set
     while (sk_hang) micros();
     for (; sk_blast > 0; --sk_blast) Serial.write(static_cast<uint8_t>('x'));
     while (Serial.available() > 0 && Serial.availableForWrite() > 0) {
