@@ -1,0 +1,182 @@
+"""Frame decoder: CRC definition, round trips, resynchronisation, fuzz."""
+import os
+import random
+import struct
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from w2r.codegen import load_spec
+from w2r.codegen.protocol import crc16 as crc16_bitwise
+from w2r.codegen.protocol import layout_dict
+from w2r.host.framing import Encoder, FrameDecoder, crc16, encode_frame, format_frame, unpack
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+LAYOUT = layout_dict(load_spec(os.path.join(ROOT, "gait.yaml")))
+
+
+def tel_values(k, rnd):
+    n = len(LAYOUT["messages"]["telemetry"]["fields"])
+    vals = [k * 10, 2, 2, 4, 0, k % 60000] + [rnd.randint(-30000, 30000) for _ in range(15)]
+    vals += [rnd.randint(0, 65535) for _ in range(5)]
+    vals += [rnd.randint(-100, 100) for _ in range(n - len(vals))]
+    return vals
+
+
+def make_frames(n, seed=0):
+    rnd = random.Random(seed)
+    enc = Encoder(LAYOUT)
+    out = []
+    for k in range(n):
+        r = rnd.random()
+        if r < 0.8:
+            out.append(enc.encode("telemetry", *tel_values(k, rnd)))
+        elif r < 0.9:
+            out.append(enc.encode("event", k, 4, 5, 2, rnd.randint(-18000, 18000)))
+        elif r < 0.95:
+            out.append(enc.encode("ack", 0x81, k & 0xFF, rnd.randint(0, 6)))
+        else:
+            out.append(enc.encode("param", rnd.randint(0, 10), 0, rnd.uniform(-1, 1)))
+    return out
+
+
+def decode_all(data, chunk=None):
+    dec = FrameDecoder(LAYOUT)
+    frames = []
+    if chunk is None:
+        frames += dec.feed(data)
+    else:
+        i = 0
+        rnd = random.Random(len(data))
+        while i < len(data):
+            n = rnd.randint(1, chunk)
+            frames += dec.feed(data[i:i + n])
+            i += n
+    return frames, dec
+
+
+def wire(frame):
+    return encode_frame(frame.type, frame.seq, frame.payload)
+
+
+def test_crc_hqx_is_ccitt_false():
+    assert crc16(b"123456789") == 0x29B1       # the catalogue check value
+    rnd = random.Random(3)
+    for n in range(0, 80):
+        data = bytes(rnd.randrange(256) for _ in range(n))
+        assert crc16(data) == crc16_bitwise(data)
+
+
+@given(st.binary(max_size=300))
+def test_crc_matches_bitwise_definition(data):
+    assert crc16(data) == crc16_bitwise(data)
+
+
+def test_round_trip_every_device_message():
+    frames = make_frames(500)
+    got, dec = decode_all(b"".join(frames))
+    assert [wire(f) for f in got] == frames
+    assert dec.stats.crc_errors == 0 and dec.stats.lost == 0 and dec.stats.skipped == 0
+    assert {f.name for f in got} == {"telemetry", "event", "ack", "param"}
+    for f in got:
+        line = format_frame(f, LAYOUT)
+        assert line.split()[0] in ("tel", "evt", "ack", "param") and "\n" not in line
+
+
+def test_chunking_does_not_change_the_result():
+    data = b"".join(make_frames(300, seed=5))
+    whole, _ = decode_all(data)
+    for chunk in (1, 2, 7, 61, 62, 63, 500):
+        parts, _ = decode_all(data, chunk)
+        assert parts == whole
+
+
+def test_seq_gaps_count_lost_frames():
+    frames = make_frames(100)
+    kept = [f for i, f in enumerate(frames) if i % 10 != 3]
+    got, dec = decode_all(b"".join(kept))
+    assert len(got) == 90 and dec.stats.lost == 10
+    dec.reset_seq()      # a restarted device begins at 0 again: no loss
+    dec.feed(b"".join(make_frames(5)))
+    assert dec.stats.lost == 10
+
+
+def test_bulk_random_bytes_never_raise():
+    rnd = random.Random(20240601)
+    data = bytes(rnd.getrandbits(8) for _ in range(1_000_000))
+    dec = FrameDecoder(LAYOUT)
+    n = 0
+    for i in range(0, len(data), 4093):
+        n += len(dec.feed(data[i:i + 4093]))
+    # A random frame needs a sync, a plausible type/length and a CRC match.
+    assert n <= 2
+    assert dec.stats.bytes == len(data)
+
+
+def test_bulk_bit_flips_recover_every_untouched_frame():
+    rnd = random.Random(99)
+    frames = make_frames(20000, seed=9)
+    damaged = set()
+    stream = bytearray()
+    # The last frames stay clean: a loss is only visible from the next SEQ.
+    for i, f in enumerate(frames):
+        b = bytearray(f)
+        if i < len(frames) - 5 and rnd.random() < 0.05:
+            for _ in range(rnd.randint(1, 3)):
+                b[rnd.randrange(len(b))] ^= 1 << rnd.randrange(8)
+            damaged.add(i)
+        if i < len(frames) - 5 and rnd.random() < 0.02:
+            # garbage between frames, sometimes full of sync bytes
+            stream += bytes(rnd.choice((0xA5, rnd.randrange(256))) for _ in range(rnd.randint(1, 90)))
+        stream += b
+    got, dec = decode_all(bytes(stream), chunk=700)
+    good = [f for i, f in enumerate(frames) if i not in damaged]
+    assert [wire(f) for f in got] == good
+    assert dec.stats.lost == len(damaged)
+    assert 0 < dec.stats.crc_errors <= len(damaged) + 200
+
+
+frame_lists = st.lists(st.integers(0, 2**31), min_size=1, max_size=12)
+
+
+@settings(max_examples=300, suppress_health_check=[HealthCheck.too_slow], deadline=None)
+@given(seeds=frame_lists, garbage=st.lists(st.binary(max_size=80), min_size=1, max_size=12),
+       chunk=st.integers(1, 200))
+def test_every_frame_after_garbage_is_recovered(seeds, garbage, chunk):
+    frames = []
+    stream = b""
+    enc = Encoder(LAYOUT)
+    for i, s in enumerate(seeds):
+        f = enc.encode("telemetry", *tel_values(i, random.Random(s)))
+        g = garbage[i % len(garbage)]
+        stream += g + f
+        frames.append(f)
+    got, dec = decode_all(stream, chunk)
+    assert [wire(f) for f in got] == frames
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=0, max_size=3000), st.integers(1, 300))
+def test_arbitrary_bytes_never_raise(data, chunk):
+    dec = FrameDecoder(LAYOUT)
+    for i in range(0, len(data), chunk):
+        for f in dec.feed(data[i:i + chunk]):
+            format_frame(f, LAYOUT)
+    assert dec.pending() <= 62
+
+
+def test_encoder_and_unpack_agree():
+    enc = Encoder(LAYOUT, seq=250)
+    blob = b"".join(enc.encode("ack", 0x82, s, 3) for s in range(10))
+    got, dec = decode_all(blob)
+    assert [f.seq for f in got] == [(250 + i) & 0xFF for i in range(10)]
+    assert unpack(got[0], LAYOUT) == {"cmd_type": 0x82, "cmd_seq": 0, "status": 3}
+    assert dec.values(got[0]) == unpack(got[0], LAYOUT)
+    assert "status=out_of_range" in format_frame(got[0], LAYOUT)
+
+
+def test_oversized_payload_refused():
+    with pytest.raises(ValueError):
+        encode_frame(1, 0, b"x" * 256)
+    assert struct.unpack("<H", encode_frame(1, 0)[-2:])[0] == crc16(bytes((0, 1, 0)))

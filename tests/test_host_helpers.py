@@ -1,0 +1,89 @@
+"""Helpers (no tests) shared by the host tests: running the real CLI as a user would, and
+waiting on files/processes with generous timeouts (never timing asserts)."""
+import os
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SPEC = os.path.join(ROOT, "gait.yaml")
+
+
+def cli(*args):
+    return [sys.executable, "-m", "w2r.host.cli", *map(str, args)]
+
+
+def run(*args, timeout=60, cwd=None):
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=cwd or ROOT)
+
+
+class Background:
+    """A CLI process whose output goes to files: a pipe nobody reads while
+    the test waits would fill up and stall the monitor's --plain output."""
+
+    def __init__(self, args, cwd=None):
+        import tempfile
+        self._out = tempfile.TemporaryFile("w+", encoding="utf-8")
+        self._err = tempfile.TemporaryFile("w+", encoding="utf-8")
+        self.proc = subprocess.Popen(cli(*args), stdout=self._out, stderr=self._err, text=True,
+                                     cwd=cwd or ROOT)
+
+    def poll(self):
+        return self.proc.poll()
+
+    @property
+    def returncode(self):
+        return self.proc.returncode
+
+    def send_signal(self, sig):
+        self.proc.send_signal(sig)
+
+    def kill(self):
+        self.proc.kill()
+        self.proc.wait()
+
+    def output(self):
+        self._out.seek(0)
+        self._err.seek(0)
+        return self._out.read(), self._err.read()
+
+    def communicate(self, timeout=60):
+        self.proc.wait(timeout=timeout)
+        return self.output()
+
+
+def start(*args, cwd=None):
+    return Background(args, cwd=cwd)
+
+
+def wait_for(pred, timeout=60.0, what="condition"):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def csv_rows(path):
+    if not os.path.exists(path):
+        return 0
+    with open(path, encoding="utf-8") as fh:
+        return max(0, sum(1 for _ in fh) - 1)
+
+
+def read_csv(path):
+    import csv
+    with open(path, encoding="utf-8", newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]
+
+
+def summary(stderr):
+    """Numbers of the monitor's closing line (frames, CRC errors, lost...)."""
+    import re
+    line = [ln for ln in stderr.splitlines() if ln.startswith("monitor:")][-1]
+    nums = dict((k.replace(" ", "_"), int(v)) for v, k in re.findall(
+        r"(\d+) (telemetry rows|frames|CRC errors|lost|dropped on device|reconnects)", line))
+    return nums
