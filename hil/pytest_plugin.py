@@ -1,0 +1,92 @@
+"""pytest fixture: an emulated robot on a pseudo-terminal.
+
+Use it from a test module with ``from w2r.hil.pytest_plugin import hil_serve``
+(or ``-p w2r.hil.pytest_plugin``):
+
+    def test_something(hil_serve):
+        dev = hil_serve("hil/recordings/roll.csv", speed=4)
+        ser = serial.Serial(dev.port, 115200)   # exactly as /dev/ttyACM0
+
+Each call starts ``w2r-hil serve`` in a subprocess (so the firmware's
+globals and the wall-clock pacing are its own) and waits for its
+``serial device:`` line; teardown sends SIGTERM and waits for a clean exit.
+"""
+
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+START_TIMEOUT_S = 300   # the first call may build the firmware
+
+
+class ServedDevice:
+    def __init__(self, proc, port, link=None):
+        self.proc = proc
+        self.port = port
+        self.link = link
+        self.stdout_lines = []
+
+    def stop(self, timeout=30):
+        """SIGTERM, then the exit code (0 for a clean stop) and remaining stdout."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            out, err = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, err = self.proc.communicate()
+        self.stdout_lines += out.splitlines()
+        self.stderr = err
+        return self.proc.returncode
+
+
+def start(recording, spec=None, speed=1.0, loop=False, link=None, extra=()):
+    """Start ``w2r-hil serve``; returns a ServedDevice once the port exists."""
+    cmd = [sys.executable, "-m", "w2r.hil.cli", "serve", "--imu", str(recording), "--speed", str(speed)]
+    if spec:
+        cmd += ["--gait", str(spec)]
+    if loop:
+        cmd.append("--loop")
+    if link:
+        cmd += ["--link", str(link)]
+    cmd += list(extra)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
+    deadline = time.monotonic() + START_TIMEOUT_S
+    line = ""
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 1.0)
+        if ready:
+            line = proc.stdout.readline()
+            break
+        if proc.poll() is not None:
+            break
+    if not line.startswith("serial device: "):
+        proc.kill()
+        _, err = proc.communicate()
+        raise RuntimeError("w2r-hil serve did not start: %r %s" % (line, err.strip()))
+    dev = ServedDevice(proc, line.split(": ", 1)[1].strip(), link)
+    dev.stdout_lines.append(line.rstrip("\n"))
+    return dev
+
+
+@pytest.fixture
+def hil_serve():
+    """Factory fixture: hil_serve(recording, spec=None, speed=1, loop=False,
+    link=None, extra=()) -> ServedDevice; every device is stopped at teardown."""
+    started = []
+
+    def factory(*args, **kwargs):
+        dev = start(*args, **kwargs)
+        started.append(dev)
+        return dev
+
+    yield factory
+    for dev in started:
+        dev.stop()
+        if dev.link and os.path.islink(dev.link):
+            os.unlink(dev.link)
