@@ -40,7 +40,8 @@ def unwrapped(log) -> list:
     if log.has("unwrapped_deg"):
         return list(log.cols["unwrapped_deg"])
     if log.has("turns"):
-        return [360.0 * k + b for k, b in zip(log.cols["turns"], log.cols["body_deg"])]
+        # turns counts forward rolls; forward rolling decreases theta_G
+        return [b - 360.0 * k for k, b in zip(log.cols["turns"], log.cols["body_deg"])]
     # No turn count: unwrap the wrapped angle by the shortest step.
     out, acc = [], None
     for b in log.cols["body_deg"]:

@@ -102,7 +102,7 @@ class FakeDevice:
             self.theta += self.omega * dt
             if self.theta <= -180.0:
                 self.theta += 360.0
-                self.turns -= 1
+                self.turns += 1      # a completed forward roll (docs/protocol.md)
             if -30 > self.theta > -90:
                 want = "S2"
             elif self.theta <= -90 or self.theta > 90:

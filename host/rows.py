@@ -95,8 +95,10 @@ class RowMaker:
             "%.3f" % (v[ix["t_state_ms"]] / 1000),
             "%.1f" % (v[ix["omega_ddps"]] / 10),
             str(turns),
-            # integer centidegrees first: exact, no float drift on big turns
-            "%.2f" % ((36000 * turns + theta) / 100),
+            # turns counts forward rolls (+1 per wrap from -180 to +180,
+            # docs/protocol.md), and forward rolling decreases theta_G, so
+            # unwrapped = theta_G - 360 turns; integer centidegrees: exact.
+            "%.2f" % ((theta - 36000 * turns) / 100),
             self._name(self.faults, v[ix["fault"]]),
             str(v[ix["max_loop_us"]]), str(v[ix["overruns"]]), str(v[ix["dropped"]]),
             str(v[ix["rx_errors"]]), str(v[ix["enc_errors"]]),
