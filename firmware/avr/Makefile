@@ -5,6 +5,7 @@
 # library, then prints flash and RAM use and fails if they do not fit.
 #
 #   make -C firmware/avr          build + size report (the root's `make avr`)
+#   make -C firmware/avr bench    the cycle benchmark program (bench/bench_avr_cycles.py)
 #   make -C firmware/avr clean
 #
 # The proxy checks ABI (16-bit int, 32-bit double), size and cycles, not
@@ -51,7 +52,7 @@ FW_HDR  := $(wildcard $(CORE_LIB)/*.h) $(wildcard $(GEN)/*.h)
 
 ELF := $(BUILD)/walk2roll.elf
 
-.PHONY: all size clean
+.PHONY: all size bench clean
 all: size
 
 $(BUILD)/core/%.c.o: $(CORE_DIR)/%.c
@@ -89,6 +90,14 @@ size: $(ELF)
 	    printf "  flash: %d / %d B (%.1f %%)  [text %d + data %d]\n", f, fmax, 100 * f / fmax, t, d; \
 	    printf "  RAM:   %d / %d B (%.1f %%)  [data %d + bss %d + noinit %d], %d B left for the stack\n", r, rmax, 100 * r / rmax, d, b, n, rmax - r; \
 	    if (f > fmax || r > rmax) { print "  DOES NOT FIT"; exit 1 } }'
+
+# The benchmark replaces main.cpp with firmware/bench/avr_cycles.cpp.
+BENCH_CPP := $(ROOT)/firmware/bench/avr_cycles.cpp $(wildcard $(CORE_LIB)/*.cpp) $(GEN)/w2r_tables.cpp
+BENCH_OBJ := $(patsubst $(ROOT)/%,$(BUILD)/fw/%.o,$(BENCH_CPP))
+BENCH_ELF := $(BUILD)/bench_cycles.elf
+bench: $(BENCH_ELF)
+$(BENCH_ELF): $(BENCH_OBJ) $(BUILD)/core.a
+	$(CC) -mmcu=$(MCU) -Os -Wl,--gc-sections -o $@ $(BENCH_OBJ) $(BUILD)/core.a -lm
 
 clean:
 	rm -rf $(BUILD)

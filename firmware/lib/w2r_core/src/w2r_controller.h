@@ -44,6 +44,7 @@ public:
     void outer_step(uint32_t now_us, const ImuRaw& raw);
     void inner_step(uint32_t now_us);
     bool send_telemetry();
+    void pump_tx() { tx_.pump(b_); }
     void handle_command(uint8_t type, uint8_t seq, const uint8_t* payload, uint8_t len);
 
     // Read-outs (tests, benchmark).

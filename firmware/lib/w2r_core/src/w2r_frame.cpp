@@ -5,9 +5,13 @@
 namespace w2r {
 
 uint16_t crc16_update(uint16_t crc, uint8_t byte) {
-    crc ^= (uint16_t)byte << 8;
-    for (uint8_t i = 0; i < 8; ++i) crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
-    return crc;
+    // Poly 0x1021 a byte at a time without a table: x^16 + x^12 + x^5 + 1
+    // folds into three shifted copies of the top nibble-mixed byte. Eight
+    // times fewer steps than the bit loop, and no 512-byte table in the
+    // 328P's RAM.
+    uint8_t x = (uint8_t)((crc >> 8) ^ byte);
+    x ^= (uint8_t)(x >> 4);
+    return (uint16_t)((crc << 8) ^ ((uint16_t)x << 12) ^ ((uint16_t)x << 5) ^ (uint16_t)x);
 }
 
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc) {

@@ -12,22 +12,24 @@ void Motor::drive(Board& b, int16_t duty) {
     last_ = duty;
     const cfg::LegCfg& L = cfg::LEGS[leg_];
     int16_t eff = L.direction < 0 ? (int16_t)-duty : duty;
-    if (eff > 0) {
-        b.pin_write(L.in2_pin, false);
-        b.pin_write(L.in1_pin, true);
+    // The direction pins change only when the mode does (forward, reverse,
+    // idle): at 1 kHz, rewriting them with every duty change would cost
+    // more than the PID.
+    int8_t mode = eff > 0 ? 1 : eff < 0 ? -1 : 0;
+    if (!pins_valid_ || mode != mode_) {
+        pins_valid_ = true;
+        mode_ = mode;
+        bool idle_high = cfg::IDLE_BRAKE;
+        b.pin_write(L.in1_pin, mode > 0 || (mode == 0 && idle_high));
+        b.pin_write(L.in2_pin, mode < 0 || (mode == 0 && idle_high));
+    }
+    if (mode > 0) {
         b.pwm_write(L.pwm_pin, (uint8_t)eff);
-    } else if (eff < 0) {
-        b.pin_write(L.in1_pin, false);
-        b.pin_write(L.in2_pin, true);
+    } else if (mode < 0) {
         b.pwm_write(L.pwm_pin, (uint8_t)-eff);
-    } else if (cfg::IDLE_BRAKE) {
-        b.pin_write(L.in1_pin, true);
-        b.pin_write(L.in2_pin, true);
-        b.pwm_write(L.pwm_pin, 0);
     } else {
-        b.pin_write(L.in1_pin, false);
-        b.pin_write(L.in2_pin, false);
-        b.pwm_write(L.pwm_pin, (uint8_t)cfg::PWM_MAX);
+        // Brake ignores PWM; coast needs it high (PWM low would brake).
+        b.pwm_write(L.pwm_pin, cfg::IDLE_BRAKE ? 0 : (uint8_t)cfg::PWM_MAX);
     }
 }
 

@@ -20,8 +20,11 @@ namespace w2r {
 
 class Motor {
 public:
-    Motor() : leg_(0), last_(0), written_(false) {}
-    void attach(uint8_t leg) { leg_ = leg; written_ = false; }
+    Motor() : leg_(0), last_(0), mode_(0), written_(false), pins_valid_(false) {}
+    void attach(uint8_t leg) {
+        leg_ = leg;
+        written_ = pins_valid_ = false;
+    }
 
     // duty in PWM steps, sign = opening direction; clamped to +-PWM_MAX.
     void drive(Board& b, int16_t duty);
@@ -32,7 +35,9 @@ public:
 private:
     uint8_t leg_;
     int16_t last_;
+    int8_t mode_;
     bool written_;
+    bool pins_valid_;
 };
 
 }  // namespace w2r

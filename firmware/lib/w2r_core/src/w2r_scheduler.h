@@ -74,13 +74,18 @@ public:
     uint32_t update(uint32_t now_us) {
         uint32_t d = now_us - last_us_ + rem_us_;
         last_us_ = now_us;
-        if (d < 1000u) {  // the common case skips a 32-bit division on AVR
-            rem_us_ = d;
-            return ms_;
+        // Called every few milliseconds: subtracting is cheaper than a
+        // 32-bit division on AVR; the division covers long gaps.
+        if (d >= 8000u) {
+            uint32_t whole = d / 1000u;
+            ms_ += whole;
+            d -= whole * 1000u;
         }
-        uint32_t whole = d / 1000u;
-        ms_ += whole;
-        rem_us_ = d - whole * 1000u;
+        while (d >= 1000u) {
+            d -= 1000u;
+            ++ms_;
+        }
+        rem_us_ = d;
         return ms_;
     }
     uint32_t ms() const { return ms_; }
