@@ -38,6 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--raw", help="capture every received byte with host timestamps (see `decode`)")
     m.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     m.add_argument("--plain", action="store_true", help="one stable line per telemetry frame and event, no live view")
+    m.add_argument("--snapshot", metavar="FILE.svg|FILE.txt",
+                   help="on exit, save the last live view (SVG, or text for any other extension)")
 
     s = port_cmd("send", "send walk, roll, stop or clear-fault and wait for the acknowledgement")
     s.add_argument("command", choices=["walk", "roll", "stop", "clear-fault"])
@@ -166,7 +168,10 @@ def _monitor(args) -> int:
     mon = Monitor(args.port, args.baud or layout["baud"], layout, model, args.spec,
                   csv_path=args.csv, raw_path=args.raw, duration=args.duration, plain=args.plain,
                   identify_timeout=max(3.0, 3 * args.timeout))
-    return mon.run()
+    rc = mon.run()
+    if args.snapshot:
+        mon.snapshot(args.snapshot)
+    return rc
 
 
 def _decode(args) -> int:

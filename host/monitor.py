@@ -124,14 +124,19 @@ def render(mon) -> object:
         rows.append(Text.assemble(("loop ", "dim"), f"max {tel['max_loop_us']} us  overruns {tel['overruns']}  "
                                   f"enc errors {tel['enc_errors']}  rx errors {tel['rx_errors']}   ",
                                   ("counters ", "dim"), ctr))
-    link = Text.assemble(("link ", "dim"), f"{fps:6.1f} frames/s  {bps:7.0f} bytes/s  ",
+    link = Text.assemble(("link ", "dim"), f"{fps:6.1f} frames/s  {bps:6.0f} B/s  ",
                          ("CRC errors ", "dim"), (str(st.crc_errors), "bold red" if st.crc_errors else ""),
                          ("  lost ", "dim"), (str(st.lost), "bold red" if st.lost else ""),
                          ("  dropped on device ", "dim"), str(s.dropped_on_device()),
-                         ("  skipped bytes ", "dim"), str(st.skipped),
-                         ("  rows ", "dim"), str(mon.rows_written),
+                         ("  skipped ", "dim"), f"{st.skipped} B",
                          ("  reconnects ", "dim"), str(max(0, s.links - 1)))
     rows.append(link)
+    log = Text.assemble(("log ", "dim"), f"{mon.rows_written} rows")
+    if mon.csv_path:
+        log.append(f" to {mon.csv_path}")
+    if mon.raw_path:
+        log.append(f"  raw capture {mon.raw_path}")
+    rows.append(log)
     if mon.events:
         rows.append(Text("events: " + "   ".join(mon.events), style="dim"))
     for note in list(mon.notices)[-3:]:
@@ -276,6 +281,19 @@ class Monitor:
             return
         self.status = f"sent {mode or 'clear-fault'}..."
 
+    def snapshot(self, path: str) -> None:
+        """The current view as SVG (or plain text), like a screenshot."""
+        from rich.console import Console
+        con = Console(record=True, width=112, file=open(os.devnull, "w"), force_terminal=True)
+        con.print(render(self))
+        try:
+            if path.lower().endswith(".svg"):
+                con.save_svg(path, title=f"w2r-host monitor {self.port}")
+            else:
+                con.save_text(path)
+        except OSError as exc:
+            raise HostError(f"cannot write snapshot {path}: {exc.strerror}") from None
+
     def run(self) -> int:
         self.live = None
         self._open(first=True)
@@ -352,7 +370,10 @@ class Monitor:
                 import termios
                 termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, old_term)
             if live is not None:
-                live.update(render(self), refresh=True)
+                if not self.session.verified and self.session.identity is not None:
+                    live.transient = True   # refused device: leave no view behind
+                else:
+                    live.update(render(self), refresh=True)
                 live.stop()
             if self.link is not None:
                 self.link.close()
