@@ -22,5 +22,15 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+avr:
+	$(MAKE) -C firmware/avr
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_codegen.py
+	$(BIN)/python bench/bench_avr_cycles.py
+	$(BIN)/python bench/bench_hil.py
+	$(BIN)/python bench/bench_decoder.py
+	$(BIN)/python bench/bench_design.py
+
 clean:
 	rm -rf $(VENV) build

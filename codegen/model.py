@@ -33,6 +33,7 @@ class Imu:
     chip: str
     cs_pin: int
     int_pin: int
+    spi_hz: int
     odr_hz: float
     accel_fs_g: int
     gyro_fs_dps: int

@@ -71,7 +71,7 @@ def messages(counters: list) -> tuple:
         Field("fault", "u8"),
         Field("t_state_ms", "u16", 0.001, "s", "time in state, saturating"),
         Field("theta_cdeg", "i16", doc="theta_G, wrapped to (-180, 180]", **cdeg),
-        Field("turns", "i16", doc="completed revolutions; unwrapped = 360 turns + theta_G"),
+        Field("turns", "i16", doc="completed forward rolls; unwrapped = theta_G - 360 turns"),
         Field("omega_ddps", "i16", 0.1, "deg/s", "body rate"),
         Field("front_cdeg", "i16", **cdeg), Field("rear_cdeg", "i16", **cdeg),
         Field("front_target_cdeg", "i16", **cdeg), Field("rear_target_cdeg", "i16", **cdeg),

@@ -14,6 +14,7 @@ import pprint
 
 import jinja2
 
+from . import board as boards
 from . import protocol
 from .model import LEGS, Model
 from .units import Rounding
@@ -91,7 +92,8 @@ def build_context(model: Model) -> tuple:
         duty_limit=model.driver["duty_limit"],
         duty_limit_pwm=rnd.to_int("motor_driver.duty_limit", model.driver["duty_limit"], 255, "PWM steps"),
         battery_mv=rnd.to_int("robot.battery_v", model.robot["battery_v"], 1000, "mV"),
-        imu=dict(chip=imu.chip, cs_pin=imu.cs_pin, int_pin=imu.int_pin, who_am_i=imu.who_am_i,
+        imu=dict(chip=imu.chip, cs_pin=imu.cs_pin, int_pin=imu.int_pin, spi_hz=imu.spi_hz, who_am_i=imu.who_am_i,
+                 who_am_i_alt=next(v for k, v in sorted(boards.WHO_AM_I.items()) if v != imu.who_am_i),
                  ctrl1_xl=imu.ctrl1_xl, ctrl2_g=imu.ctrl2_g, ctrl3_c=0x44,
                  timeout_us=rnd.to_int("imu.timeout_s", imu.timeout_s, 1e6, "us"),
                  accel_g_per_lsb=imu.accel_mg_per_lsb / 1000.0, gyro_dps_per_lsb=imu.gyro_mdps_per_lsb / 1000.0,

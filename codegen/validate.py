@@ -49,6 +49,8 @@ SCHEMA = {
         "accel_fs_g": F("int", choices=tuple(boards.ACCEL_FS), unit="g"),
         "gyro_fs_dps": F("int", choices=tuple(boards.GYRO_FS), unit="deg/s"),
         "timeout_s": F("float", lo=0.001, hi=1.0, unit="s"),
+        # LSM6DS3 SPI runs up to 10 MHz (datasheet); the megaAVR divides 16 MHz by powers of 2
+        "spi_hz": F("int", required=False, default=8_000_000, choices=(1_000_000, 2_000_000, 4_000_000, 8_000_000)),
         "mounting": F("map", fields={"forward": F("str"), "up": F("str"), "pitch": F("str")}),
     }),
     "estimator": F("map", fields={
@@ -221,7 +223,7 @@ def _imu(p: _Pass, clean: dict):
     if odr > 416:
         p.diag.warn(p.pos("imu", "odr_hz"), f"imu.odr_hz = {odr:g} runs the outer loop that often; above 416 Hz "
                     "the estimator and gait step take a large share of the AVR")
-    return Imu(c["chip"], c["cs_pin"], c["int_pin"], odr, c["accel_fs_g"], c["gyro_fs_dps"], c["timeout_s"],
+    return Imu(c["chip"], c["cs_pin"], c["int_pin"], c["spi_hz"], odr, c["accel_fs_g"], c["gyro_fs_dps"], c["timeout_s"],
                m["forward"], m["up"], m["pitch"], boards.WHO_AM_I[c["chip"]],
                (odr_code << 4) | a_bits, (odr_code << 4) | g_bits, a_sens, g_sens)
 
