@@ -18,7 +18,15 @@ def plot(log, out_path: str) -> None:
     fig, axes = plt.subplots(4, 1, figsize=(11, 8.5), sharex=True,
                              gridspec_kw={"height_ratios": [3, 3, 2, 0.8]})
     ax = axes[0]
-    ax.plot(t, log.cols["body_deg"], color="tab:purple", lw=1.2, label=r"$\theta_G$")
+    # Break the line where theta_G wraps at +-180: a vertical stroke across
+    # the plot would read as a jump of the body.
+    body = list(log.cols["body_deg"])
+    tt = list(t)
+    for k in range(len(body) - 1, 0, -1):
+        if abs(body[k] - body[k - 1]) > 180:
+            body.insert(k, float("nan"))
+            tt.insert(k, tt[k])
+    ax.plot(tt, body, color="tab:purple", lw=1.2, label=r"$\theta_G$")
     ax.axhline(0, color="0.6", lw=0.6)
     ax.set_ylabel(r"$\theta_G$ (deg)")
     ax.set_ylim(-185, 185)
@@ -65,6 +73,8 @@ def plot(log, out_path: str) -> None:
     ax.legend(handles, names, loc="upper center", bbox_to_anchor=(0.5, -0.9), ncol=min(10, len(names)),
               fontsize=8, frameon=False)
     ax.set_xlabel("t (s)")
+    if len(t) > 1 and max(t) > min(t):
+        ax.set_xlim(min(t), max(t))
     for a in axes[:3]:
         a.grid(True, alpha=0.3)
     fig.tight_layout()

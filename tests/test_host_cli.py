@@ -194,3 +194,66 @@ def test_decode_rejects_non_capture(tmp_path):
     r = run("decode", p, "--csv", tmp_path / "o.csv")
     assert r.returncode == 2 and "is not a w2r-host raw capture" in r.stderr
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_sigkill_leaves_a_valid_csv_with_every_row(device, link, tmp_path):
+    csv_path, raw_path = tmp_path / "log.csv", tmp_path / "log.raw"
+    mon = start("monitor", link, "--spec", SPEC, "--plain", "--csv", csv_path, "--raw", raw_path,
+                "--duration", 300)
+    try:
+        wait_for(lambda: csv_rows(csv_path) >= 80, what="rows before the kill")
+    finally:
+        mon.kill()          # SIGKILL: no handler runs, nothing is flushed at exit
+    text = csv_path.read_text()
+    assert text.endswith("\n")
+    header, rows = read_csv(csv_path)
+    assert len(rows) >= 80 and all(len(x) == len(header) for x in rows)
+    # The raw capture is written before decoding, so it holds at least as
+    # much: the CSV is a prefix of what the capture decodes to.
+    again = tmp_path / "again.csv"
+    assert run("decode", raw_path, "--csv", again).returncode == 0
+    assert again.read_text().startswith(text)
+
+
+def test_live_view_keys_send_modes(link, tmp_path):
+    import os
+    import pty
+    import subprocess
+    import sys
+    import threading
+
+    dev = FakeDevice(LAYOUT, link=link, mode="stop").start()
+    master, slave = pty.openpty()
+    seen = []
+
+    def drain():
+        # rich redraws continuously; keep reading so the view never blocks
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:
+                return
+            if not data:
+                return
+            seen.append(data)
+
+    err = open(tmp_path / "err.txt", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "w2r.host.cli", "monitor", link, "--spec", SPEC,
+                             "--duration", "120"], stdin=slave, stdout=slave, stderr=err,
+                            env=dict(os.environ, COLUMNS="120", LINES="40", TERM="xterm"))
+    os.close(slave)
+    threading.Thread(target=drain, daemon=True).start()
+    try:
+        wait_for(lambda: b"keys:" in b"".join(seen), what="the live view with its key help")
+        os.write(master, b"r")
+        wait_for(lambda: dev.req_mode == LAYOUT["modes"].index("roll"), what="roll requested by the r key")
+        os.write(master, b"w")
+        wait_for(lambda: dev.req_mode == LAYOUT["modes"].index("walk"), what="walk requested by the w key")
+        os.write(master, b"q")
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        dev.stop()
+        os.close(master)
+        err.close()
