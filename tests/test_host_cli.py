@@ -257,3 +257,15 @@ def test_live_view_keys_send_modes(link, tmp_path):
         dev.stop()
         os.close(master)
         err.close()
+
+
+def test_decode_tolerates_a_cut_off_last_record(device, link, tmp_path):
+    csv_path, raw_path = tmp_path / "log.csv", tmp_path / "log.raw"
+    r = run("monitor", link, "--spec", SPEC, "--plain", "--duration", 1, "--csv", csv_path, "--raw", raw_path)
+    assert r.returncode == 0, r.stderr
+    blob = raw_path.read_bytes()
+    raw_path.write_bytes(blob[:-3])     # as a kill mid-write would leave it
+    out = tmp_path / "again.csv"
+    d = run("decode", raw_path, "--csv", out)
+    assert d.returncode == 0 and "cut off" in d.stderr
+    assert csv_path.read_text().startswith(out.read_text())
