@@ -1,6 +1,5 @@
 """Recording loader/validator and the bundled synthetic recordings."""
 
-import math
 import os
 import subprocess
 import sys
