@@ -66,46 +66,44 @@ class RowMaker:
         self.g_fmt = "%%.%df" % decimals_for(self.g_lsb)
         self.ctr_idx = [self.idx["ctr_" + c] for c in layout["counters"]]
         self.columns = columns(layout)
+        self._ix = tuple(self.idx[n] for n in (
+            "t_ms", "mode", "state", "theta_cdeg", "front_cdeg", "rear_cdeg", "front_target_cdeg",
+            "rear_target_cdeg", "front_duty", "rear_duty", "ax", "ay", "az", "gx", "gy", "gz", "req_mode",
+            "t_state_ms", "omega_ddps", "turns", "fault", "max_loop_us", "overruns", "dropped", "rx_errors",
+            "enc_errors"))
 
     def _name(self, table, i):
         return table[i] if 0 <= i < len(table) else f"?{i}"
 
     def row(self, seq: int, payload: bytes) -> list:
         v = self.struct.unpack(payload)
-        ix = self.idx
+        (i_t, i_mode, i_state, i_theta, i_f, i_r, i_ft, i_rt, i_fd, i_rd, i_ax, i_ay, i_az, i_gx, i_gy, i_gz,
+         i_req, i_ts, i_om, i_turns, i_fault, i_loop, i_ovr, i_drop, i_rx, i_enc) = self._ix
         a, g = self.a_lsb, self.g_lsb
         af, gf = self.a_fmt, self.g_fmt
-        theta = v[ix["theta_cdeg"]]
-        turns = v[ix["turns"]]
+        name = self._name
+        theta = v[i_theta]
+        turns = v[i_turns]
+        # Decimals are chosen (decimals_for) so that no non-zero value
+        # rounds to zero: "-0.00" cannot appear and equal values print equal.
         out = [
-            "%.3f" % (v[ix["t_ms"]] / 1000),
-            str(seq),
-            self._name(self.modes, v[ix["mode"]]),
-            self._name(self.states, v[ix["state"]]),
-            "%.2f" % (theta / 100),
-            "%.2f" % (v[ix["front_cdeg"]] / 100),
-            "%.2f" % (v[ix["rear_cdeg"]] / 100),
-            "%.2f" % (v[ix["front_target_cdeg"]] / 100),
-            "%.2f" % (v[ix["rear_target_cdeg"]] / 100),
-            "%.4f" % (v[ix["front_duty"]] / 255),
-            "%.4f" % (v[ix["rear_duty"]] / 255),
-            af % (v[ix["ax"]] * a), af % (v[ix["ay"]] * a), af % (v[ix["az"]] * a),
-            gf % (v[ix["gx"]] * g), gf % (v[ix["gy"]] * g), gf % (v[ix["gz"]] * g),
-            self._name(self.modes, v[ix["req_mode"]]),
-            "%.3f" % (v[ix["t_state_ms"]] / 1000),
-            "%.1f" % (v[ix["omega_ddps"]] / 10),
-            str(turns),
+            "%.3f" % (v[i_t] / 1000), str(seq),
+            name(self.modes, v[i_mode]), name(self.states, v[i_state]),
+            "%.2f" % (theta / 100), "%.2f" % (v[i_f] / 100), "%.2f" % (v[i_r] / 100),
+            "%.2f" % (v[i_ft] / 100), "%.2f" % (v[i_rt] / 100),
+            "%.4f" % (v[i_fd] / 255), "%.4f" % (v[i_rd] / 255),
+            af % (v[i_ax] * a), af % (v[i_ay] * a), af % (v[i_az] * a),
+            gf % (v[i_gx] * g), gf % (v[i_gy] * g), gf % (v[i_gz] * g),
+            name(self.modes, v[i_req]), "%.3f" % (v[i_ts] / 1000), "%.1f" % (v[i_om] / 10), str(turns),
             # turns counts forward rolls (+1 per wrap from -180 to +180,
             # docs/protocol.md), and forward rolling decreases theta_G, so
             # unwrapped = theta_G - 360 turns; integer centidegrees: exact.
             "%.2f" % ((theta - 36000 * turns) / 100),
-            self._name(self.faults, v[ix["fault"]]),
-            str(v[ix["max_loop_us"]]), str(v[ix["overruns"]]), str(v[ix["dropped"]]),
-            str(v[ix["rx_errors"]]), str(v[ix["enc_errors"]]),
+            name(self.faults, v[i_fault]),
+            str(v[i_loop]), str(v[i_ovr]), str(v[i_drop]), str(v[i_rx]), str(v[i_enc]),
         ]
-        out.extend(str(v[i]) for i in self.ctr_idx)
-        # "-0.000" would make equal values print differently; never emit it.
-        return [s[1:] if s.startswith("-") and not s.strip("-0.") else s for s in out]
+        out.extend([str(v[i]) for i in self.ctr_idx])
+        return out
 
 
 class CsvLog:
