@@ -20,6 +20,7 @@ must run with libasan preloaded, see :func:`sanitizer_env`).
 
 import argparse
 import fcntl
+import functools
 import hashlib
 import os
 import shutil
@@ -122,6 +123,7 @@ def _headers(dirs):
     return sorted(out)
 
 
+@functools.lru_cache(maxsize=None)
 def _compiler_id():
     try:
         r = subprocess.run([CXX, "--version"], capture_output=True, text=True, check=True)

@@ -1,0 +1,60 @@
+"""The cached native build: keyed by every input, rebuilt when one changes."""
+
+import os
+import subprocess
+
+import pytest
+
+from w2r.codegen import load_spec
+from w2r.hil import build as hilbuild
+from w2r.hil.recording import load
+from w2r.hil.session import Emulator, replay
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+SPEC = os.path.join(ROOT, "gait.yaml")
+
+
+def test_unchanged_inputs_are_a_cache_hit(monkeypatch):
+    first = hilbuild.build("normal", spec=SPEC)
+
+    def no_compiler(*a, **k):
+        raise AssertionError("an unchanged tree must not be recompiled")
+    monkeypatch.setattr(subprocess, "Popen", no_compiler)
+    monkeypatch.setattr(hilbuild, "_run", no_compiler)
+    assert hilbuild.build("normal", spec=SPEC) == first
+    assert first.is_file() and first.parent.name.endswith("-normal")
+
+
+def test_build_key_covers_contents_and_flags(tmp_path):
+    src, hdr = tmp_path / "a.cpp", tmp_path / "a.h"
+    src.write_text("int f();\n")
+    hdr.write_text("#define X 1\n")
+    key = hilbuild.build_key([src], [hdr], ["-O2"], tmp_path)
+    assert hilbuild.build_key([src], [hdr], ["-O2"], tmp_path) == key
+    assert hilbuild.build_key([src], [hdr], ["-O1"], tmp_path) != key
+    hdr.write_text("#define X 2\n")
+    assert hilbuild.build_key([src], [hdr], ["-O2"], tmp_path) != key
+
+
+def test_compile_errors_name_the_file(tmp_path):
+    bad = tmp_path / "broken.cpp"
+    bad.write_text("int main() { return missing; }\n")
+    with pytest.raises(hilbuild.BuildError, match=r"(?s)compiling .*broken\.cpp failed:\n.*.missing. was not declared"):
+        hilbuild._compile_all([bad], hilbuild.COMMON_FLAGS, tmp_path, 1, False)
+
+
+def test_a_changed_spec_is_a_new_build_with_its_own_tables(tmp_path):
+    text = open(SPEC, encoding="utf-8").read()
+    assert "  rate_hz: 100" in text
+    other = tmp_path / "slow.yaml"
+    other.write_text(text.replace("  rate_hz: 100", "  rate_hz: 25"), encoding="utf-8")
+    lib = hilbuild.build("normal", spec=str(other))
+    assert lib != hilbuild.build("normal", spec=SPEC)
+    # The emulated firmware really is the other spec's: 25 Hz telemetry and
+    # its own spec hash in identify.
+    model = load_spec(str(other))
+    rec = load(os.path.join(ROOT, "hil", "recordings", "upright.csv"))
+    result = replay(Emulator(rec, model, str(other)), [], 2.0)
+    assert len(result.lines) == pytest.approx(50, abs=2)
+    assert result.identify["spec_hash"] == model.spec_hash != load_spec(SPEC).spec_hash
