@@ -158,6 +158,10 @@ def test_serial_noise_is_survived_and_counted(tmp_path):
 
 
 def fault_rows(r, fault):
+    """Rows reporting the fault; every faulted run also keeps the legs in range."""
+    lo, hi = -10.0, 45.0
+    for leg, (mn, mx) in r.ranges.items():
+        assert lo - STOP_COMPLIANCE_DEG <= mn and mx <= hi + STOP_COMPLIANCE_DEG, (leg, mn, mx)
     return [row for row in rows(r) if row["fault"] == fault]
 
 

@@ -72,6 +72,7 @@ struct World {
     Pin pins[HIL_PINS];
     bool irq = true;
     int isr_depth = 0;
+    int pending = 0;         // pins with a pending flag (interrupts() is hot)
     uint64_t isr_calls = 0, isr_deferred = 0, loop_calls = 0;
 
     LegPlant legs[HIL_LEGS];
@@ -130,11 +131,12 @@ void run_isr(Pin& p) {
 }
 
 void run_pending() {
-    for (int i = 0; i < HIL_PINS; ++i) {
+    for (int i = 0; i < HIL_PINS && W.pending > 0; ++i) {
         Pin& p = W.pins[i];
-        if (p.pending && p.isr) {
+        if (p.pending) {
             p.pending = false;  // one flag per pin: edges meanwhile merge
-            run_isr(p);
+            --W.pending;
+            if (p.isr) run_isr(p);
         }
     }
 }
@@ -148,6 +150,7 @@ void drive_input(int pin, bool level) {
     if (W.irq && W.isr_depth == 0) {
         run_isr(p);
     } else {
+        if (!p.pending) ++W.pending;
         p.pending = true;
         ++W.isr_deferred;
     }
@@ -334,23 +337,27 @@ void delayMicroseconds(unsigned int us) {
 void attachInterrupt(uint8_t interrupt, void (*isr)(void), int mode) {
     shim_call();
     if (!valid_pin(interrupt)) return;
-    W.pins[interrupt].isr = isr;
-    W.pins[interrupt].isr_mode = mode;
-    W.pins[interrupt].pending = false;
+    Pin& p = W.pins[interrupt];
+    p.isr = isr;
+    p.isr_mode = mode;
+    if (p.pending) --W.pending;
+    p.pending = false;
 }
 
 void detachInterrupt(uint8_t interrupt) {
     shim_call();
     if (!valid_pin(interrupt)) return;
-    W.pins[interrupt].isr = nullptr;
-    W.pins[interrupt].pending = false;
+    Pin& p = W.pins[interrupt];
+    p.isr = nullptr;
+    if (p.pending) --W.pending;
+    p.pending = false;
 }
 
 void noInterrupts(void) { W.irq = false; }
 
 void interrupts(void) {
     W.irq = true;
-    if (W.isr_depth == 0) run_pending();
+    if (W.pending && W.isr_depth == 0) run_pending();
 }
 
 int w2r_hil_irq_save(void) {
