@@ -16,8 +16,12 @@ $(STAMP): pyproject.toml
 codegen: $(STAMP)
 	$(BIN)/w2r-codegen gait.yaml --diagram docs/control-diagram.mmd
 
+# The main job: generate, build the firmware natively, replay the bundled
+# rolling recording on the emulated serial device and watch it live in the
+# monitor; leaves out/demo/roll.csv and out/demo/roll.png.
 demo: $(STAMP)
 	$(BIN)/w2r-codegen gait.yaml
+	$(BIN)/python -m w2r.hil.demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

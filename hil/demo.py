@@ -44,17 +44,19 @@ def main(argv=None) -> int:
     if os.path.lexists(link):
         os.unlink(link)
 
-    print(f"demo: serving the firmware on a pty, replaying {os.path.relpath(args.imu, ROOT)} "
-          f"({rec.t[-1] - rec.t[0]:.1f} s at x{args.speed:g})", flush=True)
+    # --loop: the recording repeats, so the monitor sees a whole recording's
+    # worth of rolling however long the tools take to start
+    print(f"demo: serving the firmware on a pty, replaying {args.imu} in a loop; watching for "
+          f"{rec.t[-1] - rec.t[0]:.1f} s of robot time at x{args.speed:g}", flush=True)
     serve = subprocess.Popen(_tool("w2r-hil") + ["serve", "--imu", args.imu, "--gait", args.gait,
-                                                "--link", link, "--speed", str(args.speed)],
+                                                "--link", link, "--speed", str(args.speed), "--loop"],
                              stdout=subprocess.PIPE, text=True)
     try:
         first = serve.stdout.readline().strip()
         if not first.startswith("serial device: "):
             print(f"demo: the emulator did not start ({first or 'no output'})", file=sys.stderr)
             return 1
-        print(f"demo: {first} (also {os.path.relpath(link, ROOT)})", flush=True)
+        print(f"demo: {first} (also {link})", flush=True)
         host = _tool("w2r-host")
         common = ["--spec", args.gait]
         if subprocess.run(host + ["send", link, "roll"] + common).returncode != 0:
@@ -73,7 +75,7 @@ def main(argv=None) -> int:
     if subprocess.run(host + ["plot", csv_path, "-o", png_path]).returncode != 0:
         return 1
     subprocess.run(host + ["analyze", csv_path, "--spec", args.gait])
-    print(f"demo: telemetry log {os.path.relpath(csv_path)}, plot {os.path.relpath(png_path)}")
+    print(f"demo: telemetry log {csv_path}, plot {png_path}")
     return 0
 
 
