@@ -171,6 +171,11 @@ double pwm_duty(int pin) {
 }
 
 void serial_update() {
+    if (W.tx_ring.empty() && W.rx_wire.empty()) {  // idle link: the common case
+        W.tx_credit = W.rx_credit = 0;
+        W.tx_t = W.rx_t = W.now;
+        return;
+    }
     const uint64_t baud = W.baud ? W.baud : W.cfg.baud;
     if (!W.tx_ring.empty()) {
         W.tx_credit += (W.now - W.tx_t) * baud;
@@ -671,7 +676,7 @@ double hil_recording_end_s(void) { return W.rec.end_s(); }
 
 void hil_fault_imu_absent(int absent_byte) { W.imu.absent_byte = absent_byte < 0 ? -1 : (absent_byte & 0xFF); }
 
-void hil_fault_imu_freeze(int64_t t_us) { W.imu.freeze_at_us = t_us; }
+void hil_fault_imu_freeze(int64_t t_us) { W.imu.set_freeze(t_us); }
 
 void hil_fault_encoder_stuck(int leg, int64_t t_us) {
     if (leg >= 0 && leg < HIL_LEGS) W.legs[leg].stuck_at_us = t_us;

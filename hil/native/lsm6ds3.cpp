@@ -77,6 +77,7 @@ void Lsm6ds3::reset() {
     regs_[REG_CTRL3_C] = 0x04;  // IF_INC is set at power-up
     xl_ = Stream();
     g_ = Stream();
+    next_event_us_ = UINT64_MAX;
     locked_[0] = locked_[1] = pending_[0] = pending_[1] = false;
 }
 
@@ -175,6 +176,15 @@ void Lsm6ds3::set_odr(Stream& s, uint8_t code, uint64_t now_us) {
     // next grid point, so a run is reproducible whatever the set-up timing.
     s.next_k = odr10 ? now_us * odr10 / 10000000ULL + 1 : 0;
     schedule(s);
+    reschedule();
+}
+
+void Lsm6ds3::reschedule() {
+    // A powered-down stream or a stopped one (frozen, ended) never fires.
+    uint64_t t = UINT64_MAX;
+    if (xl_.odr10 && xl_.next_us < t) t = xl_.next_us;
+    if (g_.odr10 && g_.next_us < t) t = g_.next_us;
+    next_event_us_ = t;
 }
 
 void Lsm6ds3::latch(bool gyro, const double v[6]) {
@@ -212,7 +222,7 @@ void Lsm6ds3::apply_pending(bool gyro) {
 
 void Lsm6ds3::update(uint64_t now_us) {
     now_us_ = now_us;
-    if (absent_byte >= 0 || !rec_) return;
+    if (now_us < next_event_us_ || absent_byte >= 0 || !rec_) return;
     for (int pass = 0; pass < 2; ++pass) {
         Stream& s = pass ? g_ : xl_;
         while (s.odr10 && s.next_us <= now_us) {
@@ -229,6 +239,9 @@ void Lsm6ds3::update(uint64_t now_us) {
             schedule(s);
         }
     }
+    reschedule();
+    // Frozen or past the end: nothing will ever be due again; stop asking.
+    if (next_event_us_ <= now_us) next_event_us_ = UINT64_MAX;
 }
 
 bool Lsm6ds3::int1() const {

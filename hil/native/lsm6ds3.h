@@ -6,6 +6,10 @@
 
 #include <vector>
 
+#ifndef UINT64_MAX
+#define UINT64_MAX 0xFFFFFFFFFFFFFFFFULL
+#endif
+
 namespace w2rhil {
 
 // Register addresses (datasheet DocID026899, section 9).
@@ -51,13 +55,16 @@ public:
     uint8_t byte(uint8_t mosi);
     bool selected() const { return selected_; }
 
-    // Latch every sample whose time is <= now; returns the INT1 level.
+    // Latch every sample whose time is <= now.
     void update(uint64_t now_us);
+    // The earliest time update() can change anything (called every step).
+    uint64_t next_event_us() const { return next_event_us_; }
     bool int1() const;
 
     // Faults.
     int absent_byte = -1;        // >= 0: every read returns this byte
-    int64_t freeze_at_us = -1;   // >= 0: no new samples after this time
+    int64_t freeze_at_us = -1;   // >= 0: no new samples after this time (set_freeze)
+    void set_freeze(int64_t t_us) { freeze_at_us = t_us; reschedule(); }
 
     // Introspection.
     uint8_t reg(uint8_t a) const { return regs_[a & 0x7F]; }
@@ -86,6 +93,8 @@ private:
     const Recording* rec_ = nullptr;
     Stream xl_, g_;
     uint64_t now_us_ = 0;
+    uint64_t next_event_us_ = UINT64_MAX;
+    void reschedule();
     bool selected_ = false;
     int index_ = 0;             // byte index within the transaction
     uint8_t addr_ = 0;
