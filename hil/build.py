@@ -37,7 +37,7 @@ LIB_NAME = "libw2r_hil.so"
 CXX = os.environ.get("CXX", "g++")
 COMMON_FLAGS = ["-std=c++11", "-Wall", "-Wextra", "-Werror", "-fPIC"]
 VARIANTS = {
-    "normal": ["-O2"],
+    "normal": ["-O2", "-g"],  # -g: symbols for profilers and crash reports; same code
     # -fno-sanitize-recover: undefined behaviour aborts the run, so a test
     # cannot pass over a report it did not read.
     "asan": ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
