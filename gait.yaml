@@ -86,6 +86,14 @@ telemetry:
   baud: 115200
   rate_hz: 100
 
+# The HIL's model of each leg's gearmotors (w2r-hil only; the firmware never
+# sees it). Per motor, at the output shaft, quoted at rated_v; unset keys take
+# the defaults documented in hil/device.py (PLANT_DEFAULTS).
+plant:
+  rated_v: 6.0
+  stall_torque_nm: 0.35
+  no_load_rpm: 60
+
 modes:
   initial: stop             # the robot holds still until the host asks
   stop_state: STOP          # a stop request from any state goes here at once

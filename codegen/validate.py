@@ -72,11 +72,19 @@ SCHEMA = {
     "modes": F("map", fields={"initial": F("str"), "stop_state": F("str")}),
     "gaits": F("map", fields=None),    # checked by the gait pass
     "geometry": F("map", required=False, fields=None),  # w2r.codegen.geometry
-    "plant": F("map", required=False, fields={        # HIL leg model; not firmware
+    # The HIL's leg model (w2r-hil); not firmware, so not in the spec hash.
+    # Unset keys take the defaults documented in hil/device.py PLANT_DEFAULTS.
+    "plant": F("map", required=False, fields={
+        "rated_v": F("float", required=False, lo=0, lo_open=True, unit="V"),
         "stall_torque_nm": F("float", required=False, lo=0, lo_open=True, unit="N m"),
         "no_load_rpm": F("float", required=False, lo=0, lo_open=True, unit="rpm"),
+        "gear_ratio": F("float", required=False, lo=1, unit=""),
         "leg_inertia_kgm2": F("float", required=False, lo=0, lo_open=True, unit="kg m^2"),
+        "rotor_inertia_kgm2": F("float", required=False, lo=0, unit="kg m^2"),
+        "viscous_nms": F("float", required=False, lo=0, unit="N m s"),
         "friction_nm": F("float", required=False, lo=0, unit="N m"),
+        "stop_stiffness_nm_per_rad": F("float", required=False, lo=0, lo_open=True, unit="N m/rad"),
+        "stop_damping_nms": F("float", required=False, lo=0, unit="N m s"),
     }),
 }
 
