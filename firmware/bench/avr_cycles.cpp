@@ -28,7 +28,7 @@ public:
         if (!timing) interrupts();
     }
     void imu_select() override {
-        SPI.beginTransaction(SPISettings(8000000UL, MSBFIRST, SPI_MODE0));
+        SPI.beginTransaction(SPISettings(w2r::cfg::IMU_SPI_HZ, MSBFIRST, SPI_MODE0));
         digitalWrite(10, LOW);  // the 328P's SS pin stands in for pin 30
         first_ = true;
     }

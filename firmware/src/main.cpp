@@ -15,18 +15,13 @@
 
 namespace {
 
-// The LSM6DS3 allows 10 MHz on SPI; 8 MHz is the fastest the 16 MHz AVR
-// divides down to below that.
-// TODO(codegen): cfg::IMU_SPI_HZ, if the spec should own the bus clock.
-const uint32_t IMU_SPI_HZ = 8000000UL;
-
 class ArduinoBoard : public w2r::Board {
 public:
     uint32_t micros() override { return ::micros(); }
     void irq_disable() override { noInterrupts(); }
     void irq_enable() override { interrupts(); }
     void imu_select() override {
-        SPI.beginTransaction(SPISettings(IMU_SPI_HZ, MSBFIRST, SPI_MODE0));
+        SPI.beginTransaction(SPISettings(w2r::cfg::IMU_SPI_HZ, MSBFIRST, SPI_MODE0));
         digitalWrite(w2r::cfg::IMU_CS_PIN, LOW);
     }
     void imu_deselect() override {

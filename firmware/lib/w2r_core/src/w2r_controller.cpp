@@ -9,7 +9,6 @@ namespace w2r {
 static_assert(proto::IDENTIFY_SIZE <= TxLink::QUEUED_PAYLOAD && proto::EVENT_SIZE <= TxLink::QUEUED_PAYLOAD &&
                   proto::ACK_SIZE <= TxLink::QUEUED_PAYLOAD && proto::PARAM_SIZE <= TxLink::QUEUED_PAYLOAD,
               "every queued device frame must fit a TxLink slot");
-static_assert(2 * gait::COUNTER_COUNT <= proto::TELEMETRY_SIZE, "counters are the tail of the telemetry");
 
 Controller::Controller(Board& b)
     : b_(b), last_sample_us_(0), rx_errors_(0), req_mode_(gait::INITIAL_MODE), telem_pending_(false) {
@@ -154,8 +153,8 @@ void Controller::fill_telemetry(proto::Telemetry& m) {
     uint32_t enc = 0;
     for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) enc += enc_[i].errors(b_);
     m.enc_errors = enc > 0xFFFFu ? 0xFFFFu : (uint16_t)enc;
-    // Counter fields are named by the spec; they are set from the payload
-    // bytes below (see send_telemetry) so this file need not know the names.
+    // Counter fields are named by the spec; the generated setter knows them.
+    proto::set_counters(m, gait_.counters());
 }
 
 bool Controller::send_telemetry() {
@@ -167,13 +166,6 @@ bool Controller::send_telemetry() {
     fill_telemetry(m);
     uint8_t p[proto::TELEMETRY_SIZE];
     proto::encode(m, p);
-    // The spec's counters are the last i16 fields of the telemetry payload,
-    // in CounterId order (codegen/protocol.py appends them).
-    // TODO(codegen): a generated proto::set_counters(Telemetry&, const int16_t*)
-    // would replace this.
-    for (int i = 0; i < (int)gait::COUNTER_COUNT; ++i) {
-        proto::detail::put_i16(p + proto::TELEMETRY_SIZE - 2 * ((int)gait::COUNTER_COUNT - i), gait_.counter((uint8_t)i));
-    }
     if (!tx_.send_now(b_, proto::MSG_TELEMETRY, p, sizeof p)) return false;
     stats_.take_max_loop_us();
     return true;

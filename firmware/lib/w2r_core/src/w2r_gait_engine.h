@@ -62,6 +62,7 @@ public:
     uint32_t entry_ms() const { return entry_ms_; }
     int32_t target(uint8_t leg) const { return target_[leg]; }
     int16_t counter(uint8_t i) const { return counters_[i]; }
+    const int16_t* counters() const { return counters_; }  // CounterId order
 
 private:
     uint8_t state_;

@@ -8,7 +8,8 @@ namespace {
 const uint8_t SPI_READ = 0x80;  // address bit 7: read; IF_INC walks the burst
 }
 
-bool Lsm6ds3::id_ok(uint8_t id) { return id == cfg::IMU_WHO_AM_I || id == WHO_AM_I_TRC; }
+// The board may carry either family member (the spec names both ids).
+bool Lsm6ds3::id_ok(uint8_t id) { return id == cfg::IMU_WHO_AM_I || id == cfg::IMU_WHO_AM_I_ALT; }
 
 uint8_t Lsm6ds3::read_reg(Board& b, uint8_t reg) {
     b.imu_select();

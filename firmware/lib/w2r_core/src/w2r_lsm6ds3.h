@@ -28,9 +28,6 @@ public:
     static const uint8_t REG_OUTX_L_G = 0x22;
     static const uint8_t STATUS_XLDA = 0x01;
     static const uint8_t STATUS_GDA = 0x02;
-    // The TR-C revision answers 0x6A; the board may carry either chip.
-    // TODO(codegen): cfg::IMU_WHO_AM_I_ALT would keep this in the spec too.
-    static const uint8_t WHO_AM_I_TRC = 0x6A;
 
     Lsm6ds3() : id_(0), present_(false) {}
 
