@@ -123,6 +123,7 @@ PLANT_DEFAULTS = {
     "stop_damping_nms": 1.0,     # about critical for the stop spring
 }
 
+READ_BUF = 1 << 16  # bytes per run_read call (more are read in a second call)
 TX_RING = 63    # megaAVR core: SERIAL_TX_BUFFER_SIZE 64, one slot kept free
 RX_RING = 63
 
@@ -184,6 +185,7 @@ def _bind(lib):
         "hil_serial_write": (u64, [ctypes.c_char_p, u64]),
         "hil_serial_read": (u64, [ctypes.c_char_p, u64]),
         "hil_serial_pending": (u64, []),
+        "hil_run_read": (i64, [u64, ctypes.c_void_p, u64]),
         "hil_clock_state": (None, [ctypes.POINTER(ClockState)]),
         "hil_leg_state": (None, [c_int, ctypes.POINTER(LegState)]),
         "hil_serial_stats": (None, [ctypes.POINTER(SerialStats)]),
@@ -241,6 +243,10 @@ class Device:
         dp = ctypes.POINTER(ctypes.c_double)
         self._check(self.lib.hil_set_recording(t.ctypes.data_as(dp), v.ctypes.data_as(dp), len(t)))
         self.end_s = float(self.lib.hil_recording_end_s())
+        # run_read's landing buffer: 115200 baud fills it in ~5.7 s of
+        # virtual time; a longer poll interval just takes a second read.
+        self._rbuf = ctypes.create_string_buffer(READ_BUF)
+        self._rbuf_addr = ctypes.addressof(self._rbuf)
         self.loop = bool(config.recording_loop)
 
     @classmethod
@@ -262,6 +268,17 @@ class Device:
 
     def run_until_us(self, t_us):
         self._check(self.lib.hil_run_until(int(t_us)))
+
+    def run_read(self, t_us):
+        """run_until_us(t_us) then read(), in one foreign call (the headless
+        run polls the link ~100 times per virtual second)."""
+        n = self.lib.hil_run_read(int(t_us), self._rbuf_addr, READ_BUF)
+        if n < 0:
+            raise HilError(self.lib.hil_error().decode(errors="replace"))
+        data = ctypes.string_at(self._rbuf_addr, n) if n else b""
+        if n == READ_BUF:
+            data += self.read()
+        return data
 
     @property
     def now_us(self):

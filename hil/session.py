@@ -98,10 +98,10 @@ class Emulator:
     def advance(self, t_us):
         """Run to t_us; returns the device's bytes (after link noise)."""
         try:
-            self.dev.run_until_us(t_us)
+            data = self.dev.run_read(t_us)
         except HilError as e:
             raise EmulationError(str(e)) from None
-        return self.up(self.dev.read())
+        return self.up(data)
 
     def send(self, data):
         self.dev.write(self.down(data))

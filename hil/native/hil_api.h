@@ -108,6 +108,11 @@ const char* hil_error(void);
 uint64_t hil_serial_write(const uint8_t* data, uint64_t n);
 uint64_t hil_serial_read(uint8_t* buf, uint64_t max);
 uint64_t hil_serial_pending(void);  /* bytes hil_serial_read would return now */
+/* hil_run_until(t_us), then hil_serial_read(buf, max): one foreign call per
+ * link poll (Python's per-call cost is a visible share of a headless run).
+ * Returns the bytes copied (hil_serial_pending() tells if more wait), or -1
+ * with hil_error() set. */
+int64_t hil_run_read(uint64_t t_us, uint8_t* buf, uint64_t max);
 
 /* Introspection for tests and the CLI. */
 void hil_clock_state(HilClockState* out);

@@ -51,6 +51,13 @@ public:
         return b;
     }
     void clear() { buf_.clear(); head_ = 0; }
+    size_t pop_into(uint8_t* out, size_t max) {
+        const size_t n = size() < max ? size() : max;
+        if (n) memcpy(out, buf_.data() + head_, n);
+        head_ += n;
+        if (head_ == buf_.size()) { buf_.clear(); head_ = 0; }
+        return n;
+    }
 
 private:
     std::vector<uint8_t> buf_;
@@ -76,6 +83,12 @@ struct World {
     uint64_t isr_calls = 0, isr_deferred = 0, loop_calls = 0;
 
     LegPlant legs[HIL_LEGS];
+    // The driver inputs per leg as the pins show them, recomputed only
+    // after a write to a driver pin (drv_mask): the world step runs 20k-40k
+    // times per virtual second, pin writes ~1k.
+    DriverInputs drv[HIL_LEGS];
+    uint64_t drv_mask = 0;
+    bool drv_dirty = true;
     Lsm6ds3 imu;
     Recording rec;
     bool cs_low = false;
@@ -88,6 +101,13 @@ struct World {
     uint32_t baud = 0;
     Fifo tx_ring, tx_wire, rx_wire, rx_ring;
     uint64_t tx_credit = 0, rx_credit = 0, tx_t = 0, rx_t = 0;
+    // The earliest W.now at which serial_update() can move a byte
+    // (UINT64_MAX: idle link). Credit accrues linearly in time, so updating
+    // only at these instants gives the same bytes at the same steps as
+    // updating every step; anything that changes the rate or restarts a
+    // byte (begin, a write to an empty ring, host bytes on an idle wire)
+    // brings the link up to date first and reschedules.
+    uint64_t link_due = UINT64_MAX;
     HilSerialStats ser;
 
     // Spin guard and escape from a firmware call that never returns.
@@ -170,12 +190,24 @@ double pwm_duty(int pin) {
     return p.pwm / 255.0;
 }
 
-void serial_update() {
-    if (W.tx_ring.empty() && W.rx_wire.empty()) {  // idle link: the common case
-        W.tx_credit = W.rx_credit = 0;
-        W.tx_t = W.rx_t = W.now;
-        return;
+uint64_t byte_due(uint64_t t0, uint64_t credit, uint64_t baud) {
+    // First time t >= t0 with credit + (t - t0) x baud >= BYTE_CREDIT.
+    return baud ? t0 + (BYTE_CREDIT - credit + baud - 1) / baud : UINT64_MAX;
+}
+
+void link_schedule() {
+    const uint64_t baud = W.baud ? W.baud : W.cfg.baud;
+    uint64_t due = UINT64_MAX;
+    if (!W.tx_ring.empty()) due = byte_due(W.tx_t, W.tx_credit, baud);
+    if (!W.rx_wire.empty()) {
+        const uint64_t r = byte_due(W.rx_t, W.rx_credit, baud);
+        if (r < due) due = r;
     }
+    W.link_due = due;
+}
+
+// Move the bytes whose last bit has gone by now (see World::link_due).
+void serial_sync() {
     const uint64_t baud = W.baud ? W.baud : W.cfg.baud;
     if (!W.tx_ring.empty()) {
         W.tx_credit += (W.now - W.tx_t) * baud;
@@ -202,6 +234,11 @@ void serial_update() {
     }
     if (W.rx_wire.empty()) W.rx_credit = 0;
     W.rx_t = W.now;
+    link_schedule();
+}
+
+inline void serial_update() {
+    if (W.now >= W.link_due) serial_sync();
 }
 
 void imu_update() {
@@ -216,13 +253,20 @@ void world_step(uint64_t t) {
     W.now = t;
     const double dt = (t - W.world) * 1e-6;
     W.world = t;
-    const bool stby = driver_level(W.cfg.stby_pin);
+    if (W.drv_dirty) {
+        W.drv_dirty = false;
+        const bool stby = driver_level(W.cfg.stby_pin);
+        for (int i = 0; i < HIL_LEGS; ++i) {
+            const HilLegConfig& c = W.legs[i].cfg;
+            const DriverInputs in = {stby, driver_level(c.in1_pin), driver_level(c.in2_pin), pwm_duty(c.pwm_pin)};
+            W.drv[i] = in;
+        }
+    }
     for (int i = 0; i < HIL_LEGS; ++i) {
         LegPlant& leg = W.legs[i];
         const HilLegConfig& c = leg.cfg;
-        DriverInputs in = {stby, driver_level(c.in1_pin), driver_level(c.in2_pin), pwm_duty(c.pwm_pin)};
         const bool was_moving = leg.moving();
-        leg.step(in, dt);
+        leg.step(W.drv[i], dt);
         if (!was_moving && !leg.moving()) continue;  // held by stiction: no edges
         if (leg.stuck_at_us >= 0 && t >= static_cast<uint64_t>(leg.stuck_at_us)) continue;
         const int32_t target = leg.target_counts();
@@ -284,7 +328,9 @@ using namespace w2rhil;
 
 void pinMode(uint8_t pin, uint8_t mode) {
     shim_call();
-    if (valid_pin(pin)) W.pins[pin].mode = mode;
+    if (!valid_pin(pin)) return;
+    W.pins[pin].mode = mode;
+    if ((W.drv_mask >> pin) & 1) W.drv_dirty = true;
 }
 
 void digitalWrite(uint8_t pin, uint8_t value) {
@@ -293,6 +339,7 @@ void digitalWrite(uint8_t pin, uint8_t value) {
     Pin& p = W.pins[pin];
     p.out = value != LOW;
     p.pwm = -1;  // as on the AVR core: digitalWrite stops PWM on the pin
+    if ((W.drv_mask >> pin) & 1) W.drv_dirty = true;
     if (pin == W.cfg.imu_cs_pin) {
         const bool low = p.mode == OUTPUT && !p.out;
         if (low && !W.cs_low) W.imu.select();
@@ -317,6 +364,7 @@ void analogWrite(uint8_t pin, int value) {
     p.mode = OUTPUT;  // the core's analogWrite makes the pin an output
     p.pwm = value < 0 ? 0 : value > 255 ? 255 : value;
     p.out = p.pwm >= 128;
+    if ((W.drv_mask >> pin) & 1) W.drv_dirty = true;
 }
 
 unsigned long micros(void) {
@@ -379,13 +427,16 @@ void w2r_hil_irq_restore(int was) {
 
 void HardwareSerial::begin(unsigned long baud) {
     shim_call();
+    serial_sync();  // bytes in flight so far went at the old rate
     W.begun = true;
     W.baud = static_cast<uint32_t>(baud);
     W.ser.baud = W.baud;
+    link_schedule();
 }
 
 void HardwareSerial::end() {
     shim_call();
+    serial_sync();  // bytes that arrived while enabled reach the ring
     W.begun = false;
 }
 
@@ -417,8 +468,11 @@ size_t HardwareSerial::write(uint8_t b) {
     if (W.tx_ring.empty()) {  // an idle line starts this byte now
         W.tx_t = W.now;
         W.tx_credit = 0;
+        W.tx_ring.push(b);
+        link_schedule();
+    } else {
+        W.tx_ring.push(b);
     }
-    W.tx_ring.push(b);
     if (W.tx_ring.size() > W.ser.tx_ring_max) W.ser.tx_ring_max = static_cast<uint32_t>(W.tx_ring.size());
     return 1;
 }
@@ -533,12 +587,15 @@ int hil_init(const HilConfig* cfg) {
             return -1;
         }
         W.legs[i].configure(l, c.battery_v);
+        W.drv_mask |= (1ULL << l.in1_pin) | (1ULL << l.in2_pin) | (1ULL << l.pwm_pin);
         bool a, b;
         quadrature(W.legs[i].counts, &a, &b);
         W.pins[l.enc_a_pin].driven = W.pins[l.enc_b_pin].driven = true;
         W.pins[l.enc_a_pin].in = a;
         W.pins[l.enc_b_pin].in = b;
     }
+    W.drv_mask |= 1ULL << c.stby_pin;
+    W.drv_dirty = true;
     W.pins[c.imu_int_pin].driven = true;
     W.imu.configure(c.imu_who_am_i);
     W.imu.set_recording(&W.rec);
@@ -591,21 +648,27 @@ int hil_run_until(uint64_t t_us) {
 const char* hil_error(void) { return W.error; }
 
 uint64_t hil_serial_write(const uint8_t* data, uint64_t n) {
-    if (W.rx_wire.empty()) {  // the first byte starts arriving now
+    if (n == 0) return 0;
+    const bool idle = W.rx_wire.empty();
+    if (idle) {  // the first byte starts arriving now
         W.rx_t = W.now;
         W.rx_credit = 0;
     }
     for (uint64_t i = 0; i < n; ++i) W.rx_wire.push(data[i]);
+    if (idle) link_schedule();
     return n;
 }
 
 uint64_t hil_serial_read(uint8_t* buf, uint64_t max) {
-    uint64_t n = 0;
-    while (n < max && !W.tx_wire.empty()) buf[n++] = W.tx_wire.pop();
-    return n;
+    return W.tx_wire.pop_into(buf, max < SIZE_MAX ? static_cast<size_t>(max) : SIZE_MAX);
 }
 
 uint64_t hil_serial_pending(void) { return W.tx_wire.size(); }
+
+int64_t hil_run_read(uint64_t t_us, uint8_t* buf, uint64_t max) {
+    if (hil_run_until(t_us) != 0) return -1;
+    return static_cast<int64_t>(hil_serial_read(buf, max));
+}
 
 void hil_clock_state(HilClockState* out) {
     out->now_us = W.now;

@@ -28,6 +28,7 @@ void LegPlant::configure(const HilLegConfig& c, double vbat) {
     counts_per_rad_ = c.encoder_sign * c.counts_per_rev / (2.0 * 3.14159265358979323846);
     min_seen = max_seen = angle;
     counts = target_counts();
+    held_ = false;
 }
 
 int32_t LegPlant::target_counts() const {
@@ -38,7 +39,8 @@ int32_t LegPlant::target_counts() const {
     return x < i ? i - 1 : i;
 }
 
-void LegPlant::step(const DriverInputs& in, double dt) {
+void LegPlant::step_full(const DriverInputs& in, double dt) {
+    held_ = false;
     // TB6612FNG truth table. With PWM low the forward/reverse modes short-
     // brake, so averaged over a PWM period the terminals see duty x V_bat
     // and the back-EMF always acts (the motor is never left open).
@@ -70,7 +72,11 @@ void LegPlant::step(const DriverInputs& in, double dt) {
 
     if (rate == 0.0) {
         // Stiction: the leg stays put until the torque beats breakaway.
-        if (fabs(tau) <= cfg.coulomb) return;
+        if (fabs(tau) <= cfg.coulomb) {
+            held_ = true;
+            held_in_ = in;
+            return;
+        }
         rate = (tau - copysign(cfg.coulomb, tau)) * inv_inertia_ * dt;
     } else {
         const double next = rate + (tau - copysign(cfg.coulomb, rate)) * inv_inertia_ * dt;

@@ -15,6 +15,9 @@ enum Drive { DRIVE_COAST = 0, DRIVE_FORWARD = 1, DRIVE_REVERSE = 2, DRIVE_BRAKE 
 struct DriverInputs {
     bool stby, in1, in2;
     double pwm;  // 0..1, the PWM pin's duty
+    bool operator==(const DriverInputs& o) const {
+        return stby == o.stby && in1 == o.in1 && in2 == o.in2 && pwm == o.pwm;
+    }
 };
 
 class LegPlant {
@@ -22,7 +25,16 @@ public:
     void configure(const HilLegConfig& c, double battery_v);
     // Integrate one step (the encoder model then turns target_counts()
     // into edges).
-    void step(const DriverInputs& in, double dt_s);
+    // Inline fast path: a leg held by stiction under unchanged driver
+    // inputs stays exactly where it is (step_full would compute the same
+    // torque and return before touching the state), so the full step is
+    // skipped. Exact, not an approximation: angle, rate and the reported
+    // duty / torque / drive are what step_full would leave.
+    void step(const DriverInputs& in, double dt_s) {
+        if (held_ && in == held_in_) return;
+        step_full(in, dt_s);
+    }
+    void step_full(const DriverInputs& in, double dt_s);
     int32_t target_counts() const;
     bool moving() const { return rate != 0.0; }
 
@@ -36,6 +48,11 @@ public:
     // Derived once in configure(): the step runs 20k-50k times a second.
     double inv_inertia_ = 1.0, inv_w0_ = 1.0, inv_rated_v_ = 1.0, tau_stall_ = 0.0, lo_ = 0.0, hi_ = 0.0;
     double counts_per_rad_ = 0.0, angle0_ = 0.0;
+
+    // Set when the last step_full returned through stiction with these
+    // inputs (rate 0, angle unchanged); cleared by any motion.
+    bool held_ = false;
+    DriverInputs held_in_ = {false, false, false, 0.0};
 
     // Encoder emitted state.
     int32_t counts = 0;

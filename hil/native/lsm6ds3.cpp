@@ -90,13 +90,6 @@ double Lsm6ds3::gyro_fs_dps() const {
     return GYRO_FS_DPS[(regs_[REG_CTRL2_G] >> 2) & 3];
 }
 
-void Lsm6ds3::select() {
-    selected_ = true;
-    index_ = 0;
-}
-
-void Lsm6ds3::deselect() { selected_ = false; }
-
 uint8_t Lsm6ds3::byte(uint8_t mosi) {
     ++spi_bytes;
     if (index_++ == 0) {
@@ -220,9 +213,8 @@ void Lsm6ds3::apply_pending(bool gyro) {
     }
 }
 
-void Lsm6ds3::update(uint64_t now_us) {
-    now_us_ = now_us;
-    if (now_us < next_event_us_ || absent_byte >= 0 || !rec_) return;
+void Lsm6ds3::update_due(uint64_t now_us) {
+    if (absent_byte >= 0 || !rec_) return;
     for (int pass = 0; pass < 2; ++pass) {
         Stream& s = pass ? g_ : xl_;
         while (s.odr10 && s.next_us <= now_us) {
@@ -242,12 +234,6 @@ void Lsm6ds3::update(uint64_t now_us) {
     reschedule();
     // Frozen or past the end: nothing will ever be due again; stop asking.
     if (next_event_us_ <= now_us) next_event_us_ = UINT64_MAX;
-}
-
-bool Lsm6ds3::int1() const {
-    if (absent_byte >= 0) return false;
-    const uint8_t route = regs_[REG_INT1_CTRL], st = regs_[REG_STATUS];
-    return ((route & 0x01) && (st & 0x01)) || ((route & 0x02) && (st & 0x02));
 }
 
 }  // namespace w2rhil

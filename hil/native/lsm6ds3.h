@@ -50,16 +50,25 @@ public:
     void set_recording(const Recording* rec) { rec_ = rec; }
 
     // SPI: select() on CS falling, deselect() on rising, byte() per transfer.
-    void select();
-    void deselect();
+    // Inline: the firmware selects the chip twice per loop() (STATUS poll).
+    void select() { selected_ = true; index_ = 0; }
+    void deselect() { selected_ = false; }
     uint8_t byte(uint8_t mosi);
     bool selected() const { return selected_; }
 
-    // Latch every sample whose time is <= now.
-    void update(uint64_t now_us);
+    // Latch every sample whose time is <= now. Called every world step:
+    // the common case (nothing due) stays inline.
+    void update(uint64_t now_us) {
+        now_us_ = now_us;
+        if (now_us >= next_event_us_) update_due(now_us);
+    }
     // The earliest time update() can change anything (called every step).
     uint64_t next_event_us() const { return next_event_us_; }
-    bool int1() const;
+    bool int1() const {
+        if (absent_byte >= 0) return false;
+        const uint8_t route = regs_[REG_INT1_CTRL], st = regs_[REG_STATUS];
+        return ((route & 0x01) && (st & 0x01)) || ((route & 0x02) && (st & 0x02));
+    }
 
     // Faults.
     int absent_byte = -1;        // >= 0: every read returns this byte
@@ -81,6 +90,7 @@ private:
         uint64_t next_k = 0;    // index of the next sample on the k / odr grid
         uint64_t next_us = 0;   // its time (cached: a 64-bit division per poll adds up)
     };
+    void update_due(uint64_t now_us);
     void write_reg(uint8_t a, uint8_t v);
     uint8_t read_reg(uint8_t a);
     void set_odr(Stream& s, uint8_t code, uint64_t now_us);
