@@ -19,7 +19,9 @@ import tty
 from . import build as hilbuild
 from .device import LEGS, Device, HilError, config_from_spec
 
-CHUNK_US = 10000        # virtual time between link polls in `run`
+CHUNK_US = 100000       # virtual time between link polls in `run` (the output does not depend
+                        # on it: requests are sent at their own times; fewer polls, less
+                        # Python per virtual second)
 SERVE_CHUNK_US = 2000   # and in `serve` (keeps the pty latency ~2 ms x speed)
 
 

@@ -28,15 +28,17 @@ namespace w2rhil {
 namespace {
 
 struct Pin {
-    int mode = -1;           // -1: never configured (an input after reset)
+    void (*isr)() = nullptr;
+    int16_t mode = -1;       // -1: never configured (an input after reset)
+    int16_t pwm = -1;        // analogWrite value, -1 when digital
+    int16_t isr_mode = 0;
     bool out = false;        // output latch (digitalWrite)
-    int pwm = -1;            // analogWrite value, -1 when digital
     bool driven = false;     // a model drives this pin as an input
     bool in = false;         // level driven by the model
-    void (*isr)() = nullptr;
-    int isr_mode = 0;
     bool pending = false;    // edge seen while interrupts were disabled
+    uint8_t pad_[14];        // 32 bytes: pins[] indexes with a shift (hot path)
 };
+static_assert(sizeof(Pin) == 32, "Pin is 32 bytes");
 
 // A byte FIFO used for the rings and the wire buffers.
 class Fifo {
@@ -76,6 +78,7 @@ struct World {
 
     uint64_t now = 0;        // the firmware's clock
     uint64_t world = 0;      // plant integrated up to here (fixed steps)
+    double dt_s = 0.0;       // step_us * 1e-6, the fixed world step in seconds
     Pin pins[HIL_PINS];
     bool irq = true;
     int isr_depth = 0;
@@ -93,6 +96,7 @@ struct World {
     Recording rec;
     bool cs_low = false;
     SPISettings spi;
+    bool spi_ok = true;      // spi suits the LSM6DS3 (checked once per transaction)
     bool spi_in_txn = false;
     uint64_t spi_errors = 0;
 
@@ -113,6 +117,10 @@ struct World {
     // Spin guard and escape from a firmware call that never returns.
     bool in_fw = false;
     uint32_t calls = 0;
+    // Shim calls left before the spin guard looks (see shim_call): one
+    // decrement on the hot path instead of a flag test, an increment and a
+    // compare. Refilled on entry to the firmware.
+    int64_t spin_budget = INT64_MAX;
     uint64_t call_start = 0, spin_us = 0;
     jmp_buf escape;
 };
@@ -251,9 +259,10 @@ void imu_update() {
 // One fixed world step ending at time t: mechanics, encoder edges, IMU, link.
 void world_step(uint64_t t) {
     W.now = t;
-    const double dt = (t - W.world) * 1e-6;
+    const double dt = W.dt_s;  // world steps are whole steps: t - W.world == step_us
     W.world = t;
-    if (W.drv_dirty) {
+    const bool changed = W.drv_dirty;
+    if (changed) {
         W.drv_dirty = false;
         const bool stby = driver_level(W.cfg.stby_pin);
         for (int i = 0; i < HIL_LEGS; ++i) {
@@ -266,7 +275,7 @@ void world_step(uint64_t t) {
         LegPlant& leg = W.legs[i];
         const HilLegConfig& c = leg.cfg;
         const bool was_moving = leg.moving();
-        leg.step(W.drv[i], dt);
+        leg.step(W.drv[i], dt, changed);
         if (!was_moving && !leg.moving()) continue;  // held by stiction: no edges
         if (leg.stuck_at_us >= 0 && t >= static_cast<uint64_t>(leg.stuck_at_us)) continue;
         const int32_t target = leg.target_counts();
@@ -299,9 +308,19 @@ void advance_to(uint64_t t) {
 // cfg.spin_calls calls inside one setup()/loop() each call costs 1 us, as a
 // busy-wait on hardware burns time. A call running past max_loop_us is a
 // hang: fail and leave the firmware through the escape.
-void shim_call() {
-    if (!W.in_fw) return;
-    if (++W.calls <= W.cfg.spin_calls) return;
+void shim_spin();
+
+inline void shim_call() {
+    if (__builtin_expect(--W.spin_budget < 0, 0)) shim_spin();
+}
+
+__attribute__((noinline)) void shim_spin() {
+    if (!W.in_fw) {  // an ISR between loop() calls: not the firmware's time
+        W.spin_budget = INT64_MAX;
+        return;
+    }
+    W.spin_budget = 0;  // every further call in this loop() comes here
+    W.calls = W.cfg.spin_calls + 1;
     ++W.spin_us;
     advance_to(W.now + 1);
     if (W.now - W.call_start > W.cfg.max_loop_us) {
@@ -316,6 +335,7 @@ void shim_call() {
     do {                                \
         W.in_fw = true;                 \
         W.calls = 0;                    \
+        W.spin_budget = W.cfg.spin_calls; \
         W.call_start = W.now;           \
     } while (0)
 
@@ -516,6 +536,9 @@ void SPIClass::beginTransaction(SPISettings settings) {
     shim_call();
     W.spi = settings;
     W.spi_in_txn = true;
+    // The LSM6DS3 speaks SPI mode 0 or 3, MSB first, up to 10 MHz.
+    W.spi_ok = settings.bitOrder == MSBFIRST && settings.clock <= 10000000UL &&
+               (settings.dataMode == SPI_MODE0 || settings.dataMode == SPI_MODE3);
 }
 
 void SPIClass::endTransaction() {
@@ -526,10 +549,7 @@ void SPIClass::endTransaction() {
 uint8_t SPIClass::transfer(uint8_t data) {
     shim_call();
     if (!W.cs_low) return 0xFF;  // nobody selected: MISO floats high
-    // The LSM6DS3 speaks SPI mode 0 or 3, MSB first, up to 10 MHz.
-    const bool ok = W.spi.bitOrder == MSBFIRST && W.spi.clock <= 10000000UL &&
-                    (W.spi.dataMode == SPI_MODE0 || W.spi.dataMode == SPI_MODE3);
-    if (!ok) {
+    if (!W.spi_ok) {  // mode, bit order or clock wrong for the chip
         ++W.spi_errors;
         return 0xFF;
     }
@@ -565,6 +585,7 @@ int hil_init(const HilConfig* cfg) {
         fail("step_us %u is outside 1..1000", c.step_us);
         return -1;
     }
+    W.dt_s = static_cast<uint64_t>(c.step_us) * 1e-6;  // bit-identical to (t - world) * 1e-6
     int pins[] = {c.stby_pin, c.imu_cs_pin, c.imu_int_pin};
     for (int p : pins) {
         if (!valid_pin(p)) {
@@ -636,7 +657,11 @@ int hil_run_until(uint64_t t_us) {
     if (setjmp(W.escape)) return -1;
     const uint64_t step = W.cfg.step_us;
     while (W.now + step <= t_us) {
-        advance_to(W.now + step);
+        if (W.now == W.world) {
+            world_step(W.world + step);  // the usual case: exactly one world step
+        } else {
+            advance_to(W.now + step);  // a delay or the spin guard left the clock mid-step
+        }
         W2R_ENTER_FIRMWARE();
         ++W.loop_calls;
         loop();
@@ -737,7 +762,7 @@ int hil_pin_pwm(int pin) { return valid_pin(pin) ? W.pins[pin].pwm : -1; }
 
 double hil_recording_end_s(void) { return W.rec.end_s(); }
 
-void hil_fault_imu_absent(int absent_byte) { W.imu.absent_byte = absent_byte < 0 ? -1 : (absent_byte & 0xFF); }
+void hil_fault_imu_absent(int absent_byte) { W.imu.set_absent(absent_byte < 0 ? -1 : (absent_byte & 0xFF)); }
 
 void hil_fault_imu_freeze(int64_t t_us) { W.imu.set_freeze(t_us); }
 

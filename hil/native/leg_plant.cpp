@@ -39,17 +39,15 @@ int32_t LegPlant::target_counts() const {
     return x < i ? i - 1 : i;
 }
 
-void LegPlant::step_full(const DriverInputs& in, double dt) {
-    held_ = false;
+void LegPlant::decode(const DriverInputs& in) {
     // TB6612FNG truth table. With PWM low the forward/reverse modes short-
     // brake, so averaged over a PWM period the terminals see duty x V_bat
     // and the back-EMF always acts (the motor is never left open).
-    bool connected = true;
-    double v = 0.0;
+    connected_ = true;
     duty = 0.0;
     if (!in.stby) {
         drive = DRIVE_STANDBY;
-        connected = false;
+        connected_ = false;
     } else if (in.in1 && in.in2) {
         drive = DRIVE_BRAKE;
     } else if (in.in1) {
@@ -60,12 +58,17 @@ void LegPlant::step_full(const DriverInputs& in, double dt) {
         duty = -in.pwm;
     } else {
         drive = DRIVE_COAST;
-        connected = false;
+        connected_ = false;
     }
-    v = duty * battery_v;
+    const double v = duty * battery_v;
+    // In leg coordinates: motor_sign maps forward drive to opening. Same
+    // expression as when this was evaluated every step: the same bits.
+    drive_term_ = cfg.motor_sign * v * inv_rated_v_;
+}
 
-    // In leg coordinates: motor_sign maps forward drive to opening.
-    torque = connected ? tau_stall_ * (cfg.motor_sign * v * inv_rated_v_ - rate * inv_w0_) : 0.0;
+void LegPlant::step_full(double dt) {
+    held_ = false;
+    torque = connected_ ? tau_stall_ * (drive_term_ - rate * inv_w0_) : 0.0;
     double tau = torque - cfg.viscous * rate;
     if (angle > hi_) tau -= cfg.stop_stiffness * (angle - hi_) + (rate > 0 ? cfg.stop_damping * rate : 0.0);
     if (angle < lo_) tau += cfg.stop_stiffness * (lo_ - angle) - (rate < 0 ? cfg.stop_damping * rate : 0.0);
@@ -74,7 +77,6 @@ void LegPlant::step_full(const DriverInputs& in, double dt) {
         // Stiction: the leg stays put until the torque beats breakaway.
         if (fabs(tau) <= cfg.coulomb) {
             held_ = true;
-            held_in_ = in;
             return;
         }
         rate = (tau - copysign(cfg.coulomb, tau)) * inv_inertia_ * dt;

@@ -15,9 +15,6 @@ enum Drive { DRIVE_COAST = 0, DRIVE_FORWARD = 1, DRIVE_REVERSE = 2, DRIVE_BRAKE 
 struct DriverInputs {
     bool stby, in1, in2;
     double pwm;  // 0..1, the PWM pin's duty
-    bool operator==(const DriverInputs& o) const {
-        return stby == o.stby && in1 == o.in1 && in2 == o.in2 && pwm == o.pwm;
-    }
 };
 
 class LegPlant {
@@ -30,11 +27,19 @@ public:
     // torque and return before touching the state), so the full step is
     // skipped. Exact, not an approximation: angle, rate and the reported
     // duty / torque / drive are what step_full would leave.
-    void step(const DriverInputs& in, double dt_s) {
-        if (held_ && in == held_in_) return;
-        step_full(in, dt_s);
+    // inputs_changed: false promises `in` equals the last call's (the world
+    // tracks writes to the driver pins), so the truth table is decoded only
+    // after a write and a hold survives until one.
+    void step(const DriverInputs& in, double dt_s, bool inputs_changed) {
+        if (inputs_changed) {
+            decode(in);
+            held_ = false;
+        }
+        if (held_) return;
+        step_full(dt_s);
     }
-    void step_full(const DriverInputs& in, double dt_s);
+    void decode(const DriverInputs& in);  // TB6612FNG truth table -> drive, duty, drive_term_
+    void step_full(double dt_s);
     int32_t target_counts() const;
     bool moving() const { return rate != 0.0; }
 
@@ -49,10 +54,11 @@ public:
     double inv_inertia_ = 1.0, inv_w0_ = 1.0, inv_rated_v_ = 1.0, tau_stall_ = 0.0, lo_ = 0.0, hi_ = 0.0;
     double counts_per_rad_ = 0.0, angle0_ = 0.0;
 
-    // Set when the last step_full returned through stiction with these
-    // inputs (rate 0, angle unchanged); cleared by any motion.
+    // Set when the last step_full returned through stiction (rate 0, angle
+    // unchanged); cleared by new inputs or any motion.
     bool held_ = false;
-    DriverInputs held_in_ = {false, false, false, 0.0};
+    bool connected_ = false;
+    double drive_term_ = 0.0;  // motor_sign x duty x V_bat / rated_v
 
     // Encoder emitted state.
     int32_t counts = 0;

@@ -72,6 +72,7 @@ public:
 
     // Faults.
     int absent_byte = -1;        // >= 0: every read returns this byte
+    void set_absent(int b) { absent_byte = b; }
     int64_t freeze_at_us = -1;   // >= 0: no new samples after this time (set_freeze)
     void set_freeze(int64_t t_us) { freeze_at_us = t_us; reschedule(); }
 
