@@ -157,7 +157,7 @@ def replay(emu, schedule, duration_s):
     def take(data):
         for frame in decoder.feed(data):
             if frame.name == "telemetry":
-                result.lines.append(",".join(rows.row(frame.seq, frame.payload)))
+                result.lines.append(rows.line(frame.seq, frame.payload))
             elif frame.name == "event":
                 v = decoder.values(frame)
                 result.transitions.append((v["t_ms"] / 1000.0, _name(states, v["from_state"]),

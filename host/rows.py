@@ -71,6 +71,31 @@ class RowMaker:
             "rear_target_cdeg", "front_duty", "rear_duty", "ax", "ay", "az", "gx", "gy", "gz", "req_mode",
             "t_state_ms", "omega_ddps", "turns", "fault", "max_loop_us", "overruns", "dropped", "rx_errors",
             "enc_errors"))
+        # One format string for a whole row: `line` is what the headless HIL
+        # run spends most of its Python time in (about 3x faster than
+        # formatting and joining ~30 pieces); `row` stays for callers that
+        # want the columns, and the tests hold the two equal.
+        af, gf = self.a_fmt, self.g_fmt
+        self._line_fmt = ",".join(
+            ["%.3f", "%d", "%s", "%s"] + ["%.2f"] * 5 + ["%.4f"] * 2 + [af] * 3 + [gf] * 3 +
+            ["%s", "%.3f", "%.1f", "%d", "%.2f", "%s"] + ["%d"] * 5 + ["%d"] * len(self.ctr_idx))
+        self._ctr = tuple(self.ctr_idx)
+
+    def line(self, seq: int, payload: bytes) -> str:
+        """The row as one CSV line (no newline); equal to ",".join(row(...))."""
+        v = self.struct.unpack(payload)
+        (i_t, i_mode, i_state, i_theta, i_f, i_r, i_ft, i_rt, i_fd, i_rd, i_ax, i_ay, i_az, i_gx, i_gy, i_gz,
+         i_req, i_ts, i_om, i_turns, i_fault, i_loop, i_ovr, i_drop, i_rx, i_enc) = self._ix
+        a, g, name = self.a_lsb, self.g_lsb, self._name
+        theta, turns = v[i_theta], v[i_turns]
+        return self._line_fmt % ((
+            v[i_t] / 1000, seq, name(self.modes, v[i_mode]), name(self.states, v[i_state]),
+            theta / 100, v[i_f] / 100, v[i_r] / 100, v[i_ft] / 100, v[i_rt] / 100,
+            v[i_fd] / 255, v[i_rd] / 255,
+            v[i_ax] * a, v[i_ay] * a, v[i_az] * a, v[i_gx] * g, v[i_gy] * g, v[i_gz] * g,
+            name(self.modes, v[i_req]), v[i_ts] / 1000, v[i_om] / 10, turns, (theta - 36000 * turns) / 100,
+            name(self.faults, v[i_fault]), v[i_loop], v[i_ovr], v[i_drop], v[i_rx], v[i_enc])
+            + tuple(v[i] for i in self._ctr))
 
     def _name(self, table, i):
         return table[i] if 0 <= i < len(table) else f"?{i}"
