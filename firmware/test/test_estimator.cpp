@@ -98,6 +98,153 @@ static void tau_changes_alpha() {
     CHECK(slow.theta_deg() > -5);
 }
 
+// ---- reference: the estimator as first written, in float with atan2f.
+// The fixed-point one must follow it to a small fraction of the 0.5 degree
+// the tests above allow, count the same turns and give the same rates.
+struct RefEstimator {
+    float alpha = cfg::EST_ALPHA, theta = 0, omega = 0;
+    int turns = 0;
+    bool valid = false;
+    static float wrap180(float deg) {
+        if (!(deg < 1.0e5f && deg > -1.0e5f)) return 0;
+        while (deg > 180.0f) deg -= 360.0f;
+        while (deg <= -180.0f) deg += 360.0f;
+        return deg;
+    }
+    void set_tau(float tau_s) {
+        if (tau_s > 0) alpha = tau_s / (tau_s + cfg::EST_DT_S);
+    }
+    void update(const ImuRaw& r) {
+        float fwd = (float)cfg::MOUNT_FWD_SIGN * (float)r.accel[cfg::MOUNT_FWD_AXIS];
+        float up = (float)cfg::MOUNT_UP_SIGN * (float)r.accel[cfg::MOUNT_UP_AXIS];
+        float acc = atan2f(fwd, up) * 57.29577951308232f;
+        omega = (float)cfg::MOUNT_PITCH_SIGN * (float)r.gyro[cfg::MOUNT_PITCH_AXIS] * cfg::GYRO_DPS_PER_LSB;
+        if (!valid) {
+            theta = wrap180(acc);
+            valid = true;
+            return;
+        }
+        float pred = theta + omega * cfg::EST_DT_S;
+        float err = wrap180(acc - pred);
+        float next = pred + (1.0f - alpha) * err;
+        float raw_next = theta + wrap180(next - theta);
+        if (raw_next <= -180.0f) ++turns;
+        else if (raw_next > 180.0f) --turns;
+        theta = wrap180(raw_next);
+    }
+    int32_t theta_cdeg() const {
+        int32_t c = round_to_i32(theta * 100.0f);
+        return c <= -18000L ? c + 36000L : c;
+    }
+    int32_t omega_cdps() const { return round_to_i32(omega * 100.0f); }
+};
+
+static uint32_t rng = 99u;
+static uint32_t rnd() {
+    rng = rng * 1664525u + 1013904223u;
+    return rng >> 8;
+}
+static double rnd_u() { return (double)(rnd() & 0xFFFFFF) / 16777216.0; }
+
+static void atan2_accuracy() {
+    double worst = 0;
+    int n = 0;
+    for (int i = 0; i < 400000; ++i) {
+        int32_t y, x;
+        if (i < 4 * 65536) {  // every angle of a circle of radius ~8000 LSB (1 g) and ~32767
+            double a = (i % 65536) * (2 * PI / 65536.0);
+            double rad = i < 2 * 65536 ? 8196.7 : 32767.0;
+            if ((i / 65536) & 1) rad *= 0.37;
+            y = (int32_t)lround(rad * sin(a));
+            x = (int32_t)lround(rad * cos(a));
+        } else {
+            y = (int32_t)(rnd() % 65536) - 32768;
+            x = (int32_t)(rnd() % 65536) - 32768;
+            if ((i & 7) == 0) y = (int32_t)(rnd() % 65) - 32;  // small vectors
+            if ((i & 7) == 1) x = (int32_t)(rnd() % 65) - 32;
+        }
+        if (x == 0 && y == 0) continue;
+        double got = Estimator::atan2_q16(y, x) / 65536.0;
+        CHECK(got > -180.0 && got <= 180.0);
+        double err = fabs(wrap(got - atan2((double)y, (double)x) * 180.0 / PI));
+        if (err > worst) worst = err;
+        ++n;
+    }
+    // The corners: both signs of 0, the largest magnitudes.
+    CHECK_EQ(Estimator::atan2_q16(0, 0), 0);
+    CHECK_EQ(Estimator::atan2_q16(0, 5), 0);
+    CHECK_EQ(Estimator::atan2_q16(0, -5), 180L * 65536);
+    CHECK_EQ(Estimator::atan2_q16(7, 0), 90L * 65536);
+    CHECK_EQ(Estimator::atan2_q16(-7, 0), -90L * 65536);
+    CHECK_EQ(Estimator::atan2_q16(32768, 32768), 45L * 65536);
+    CHECK_EQ(Estimator::atan2_q16(-32768, -32768), -135L * 65536);
+    printf("  integer atan2: worst error %.4f degree over %d vectors\n", worst, n);
+    CHECK(worst < 0.01);
+}
+
+static void rates_match_float() {
+    // Every gyro reading: omega_dps is the float formula's, bit for bit;
+    // omega_cdps is that rate rounded half away from zero, exactly (the
+    // float formula it replaces rounded the ties of odd LSB counts either
+    // way, by float error: at most 1 cdps apart, and only there).
+    int wrong = 0, float_ties = 0;
+    for (int32_t g = -32768; g <= 32767; ++g) {
+        ImuRaw r = {{0, 0, 0}, {0, 0, 8000}};
+        r.gyro[cfg::MOUNT_PITCH_AXIS] = (int16_t)g;
+        Estimator e;
+        RefEstimator f;
+        e.update(r);
+        f.update(r);
+        long exact = llround((double)cfg::MOUNT_PITCH_SIGN * g * (double)cfg::GYRO_DPS_PER_LSB * 100.0);
+        if (e.omega_cdps() != exact) ++wrong;
+        if (e.omega_dps() != f.omega) ++wrong;
+        long d = e.omega_cdps() - f.omega_cdps();
+        if (d != 0) {
+            ++float_ties;
+            CHECK(d == 1 || d == -1);
+        }
+    }
+    CHECK_EQ(wrong, 0);
+    printf("  omega_cdps exact for every reading (%d float-rounded ties differ by 1 cdps)\n", float_ties);
+}
+
+static void follows_float_reference() {
+    double worst = 0;
+    int32_t worst_cdeg = 0;
+    for (int run = 0; run < 60; ++run) {
+        Estimator e;
+        RefEstimator f;
+        if (run % 3 == 1) {
+            float tau = (float)(0.001 + 10.0 * rnd_u() * rnd_u());
+            e.set_tau(tau);
+            f.set_tau(tau);
+        }
+        double truth = 360.0 * rnd_u() - 180.0, rate = 0;
+        for (int i = 0; i < 3000; ++i) {
+            // Rolls, rocking, standing, impacts: rate changes now and then,
+            // accelerometer noise and the odd spike.
+            if (rnd() % 200 == 0) rate = (rnd_u() - 0.5) * 1400.0;
+            truth += rate * cfg::EST_DT_S;
+            ImuRaw r = body_sample(truth + (rnd_u() - 0.5) * 2.0, rate + (rnd_u() - 0.5) * 4.0);
+            if (rnd() % 100 == 0) r.accel[cfg::MOUNT_FWD_AXIS] = (int16_t)(rnd() % 65536 - 32768);
+            e.update(r);
+            f.update(r);
+            double du = (e.theta_deg() - 360.0 * e.turns()) - (f.theta - 360.0 * f.turns);
+            if (fabs(du) > worst) worst = fabs(du);
+            int32_t dc = e.theta_cdeg() - f.theta_cdeg();
+            if (dc > 18000) dc -= 36000;
+            if (dc < -18000) dc += 36000;
+            if (labs((long)dc) > worst_cdeg) worst_cdeg = labs((long)dc);
+            CHECK(e.theta_cdeg() > -18000 && e.theta_cdeg() <= 18000);
+            CHECK(labs((long)(e.omega_cdps() - f.omega_cdps())) <= 1);
+        }
+    }
+    printf("  fixed point vs float: unwrapped angle within %.4f degree, theta_cdeg within %ld\n", worst,
+           (long)worst_cdeg);
+    CHECK(worst < 0.01);
+    CHECK(worst_cdeg <= 1);
+}
+
 int main() {
     known_orientations();
     roll_through_180(-360.0, 2);
@@ -105,5 +252,8 @@ int main() {
     rate_sign();
     oscillation_across_180_does_not_count();
     tau_changes_alpha();
+    atan2_accuracy();
+    rates_match_float();
+    follows_float_reference();
     return test_report("estimator");
 }

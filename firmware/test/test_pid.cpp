@@ -3,9 +3,136 @@
 // saturation; gain changes are bumpless; targets are clamped.
 #include "check.h"
 #include "w2r_config.h"
+#include "w2r_estimator.h"  // round_to_i32, for the reference
 #include "w2r_pid.h"
 
 using namespace w2r;
+
+// ---- reference: the PID as first written (plain int32 arithmetic, 32x32
+// multiplies), kept to prove that the AVR-sized update() computes exactly
+// the same outputs and integral for any gains, targets and measurements.
+class RefPid {
+public:
+    RefPid();
+    void configure(const cfg::PidCfg& g, const cfg::LegCfg& leg);
+    void reset();
+    int16_t update(int32_t target_counts, int32_t measured_counts);
+    int32_t clamp_target(int32_t target_counts) const;
+    int16_t output_limit() const { return out_lim_; }
+    int32_t integral_q20() const { return i_q20_; }
+    int32_t kp_q12() const { return kp_q12_; }
+    int32_t ki_q20() const { return ki_q20_; }
+    int32_t kd_q12() const { return kd_q12_; }
+
+private:
+    int32_t kp_q12_, ki_q20_, kd_q12_;
+    int32_t e_cap_p_, e_cap_i_, d_cap_;
+    int32_t i_q20_, i_lim_q20_;
+    int32_t min_counts_, max_counts_;
+    int32_t prev_meas_;
+    int32_t last_err_;
+    int16_t out_lim_;
+    int16_t out_;
+    bool primed_;
+};
+namespace ref {
+// Any term beyond twice full scale saturates the output anyway; capping the
+// factors so products stay below this keeps the sum inside int32.
+const int32_t TERM_CAP_Q12 = (int32_t)cfg::PWM_MAX * 2L * 4096L;
+const int32_t ERR_CAP = 8191;   // counts; several times any leg's travel
+const int32_t K_CAP = 1L << 24;  // largest native gain we keep
+// A count this far out is a broken encoder, not a position; clamping it
+// keeps target - measured and the derivative difference inside int32.
+const int32_t MEAS_CAP = 1L << 24;
+
+int32_t clamp32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }
+
+int32_t native(float v) {
+    if (!(v > 0)) return 0;  // also NaN
+    int32_t k = round_to_i32(v);
+    return k > K_CAP ? K_CAP : k;
+}
+
+int32_t cap_for(int32_t k, int32_t term_cap) {
+    if (k <= 0) return ERR_CAP;
+    int32_t c = term_cap / k + 1;
+    return c > ERR_CAP ? ERR_CAP : c;
+}
+}  // namespace ref
+using namespace ref;
+
+RefPid::RefPid()
+    : kp_q12_(0), ki_q20_(0), kd_q12_(0), e_cap_p_(ERR_CAP), e_cap_i_(ERR_CAP), d_cap_(ERR_CAP),
+      i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0), prev_meas_(0), last_err_(0),
+      out_lim_(0), out_(0), primed_(false) {}
+
+void RefPid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
+    const float pwm_per_deg = (float)cfg::PWM_MAX / leg.counts_per_deg;  // duty 1.0 = PWM_MAX
+    const float tick_s = (float)cfg::INNER_PERIOD_US * 1e-6f;
+    int32_t old_p = kp_q12_ * clamp32(last_err_, -e_cap_p_, e_cap_p_);
+
+    kp_q12_ = native(g.kp * pwm_per_deg * 4096.0f);
+    ki_q20_ = native(g.ki * pwm_per_deg * tick_s * 1048576.0f);
+    kd_q12_ = native(g.kd * pwm_per_deg / tick_s * 4096.0f);
+    e_cap_p_ = cap_for(kp_q12_, TERM_CAP_Q12);
+    d_cap_ = cap_for(kd_q12_, TERM_CAP_Q12);
+
+    float lim = g.output_limit * (float)cfg::PWM_MAX;
+    int32_t ol = lim > 0 ? round_to_i32(lim) : 0;
+    out_lim_ = (int16_t)(ol > cfg::DUTY_LIMIT_PWM ? cfg::DUTY_LIMIT_PWM : ol);
+    float il = g.integral_limit * (float)cfg::PWM_MAX * 1048576.0f;
+    i_lim_q20_ = il > 0 ? (il > 1.0e9f ? 1000000000L : round_to_i32(il)) : 0;  // headroom for i + step
+    e_cap_i_ = cap_for(ki_q20_, i_lim_q20_ > 0 ? i_lim_q20_ : 1);
+
+    min_counts_ = leg.min_counts;
+    max_counts_ = leg.max_counts;
+
+    if (primed_) {
+        // Bumpless: whatever the proportional term gained or lost with the
+        // new kp, the integral gives back (as far as its limit allows).
+        int32_t new_p = kp_q12_ * clamp32(last_err_, -e_cap_p_, e_cap_p_);
+        int32_t shift = clamp32(old_p - new_p, -TERM_CAP_Q12, TERM_CAP_Q12);
+        i_q20_ = clamp32(i_q20_ + shift * 256L, -i_lim_q20_, i_lim_q20_);
+    } else {
+        i_q20_ = clamp32(i_q20_, -i_lim_q20_, i_lim_q20_);
+    }
+}
+
+void RefPid::reset() {
+    i_q20_ = 0;
+    last_err_ = 0;
+    out_ = 0;
+    primed_ = false;
+}
+
+int32_t RefPid::clamp_target(int32_t t) const { return clamp32(t, min_counts_, max_counts_); }
+
+int16_t RefPid::update(int32_t target_counts, int32_t measured) {
+    measured = clamp32(measured, -MEAS_CAP, MEAS_CAP);
+    if (!primed_) {
+        prev_meas_ = measured;  // no derivative kick on the first tick
+        primed_ = true;
+    }
+    int32_t e = clamp32(clamp_target(target_counts) - measured, -ERR_CAP, ERR_CAP);
+    int32_t dm = clamp32(measured - prev_meas_, -d_cap_, d_cap_);
+    prev_meas_ = measured;
+    last_err_ = e;
+
+    int32_t p = kp_q12_ * clamp32(e, -e_cap_p_, e_cap_p_);
+    int32_t d = kd_q12_ * dm;
+    int32_t base = p - d;
+    int32_t lim_q12 = (int32_t)out_lim_ * 4096L;
+
+    int32_t i_next = clamp32(i_q20_ + ki_q20_ * clamp32(e, -e_cap_i_, e_cap_i_), -i_lim_q20_, i_lim_q20_);
+    int32_t u_next = base + (i_next >> 8);
+    bool winds_up = (e > 0 && u_next > lim_q12 && i_next > i_q20_) || (e < 0 && u_next < -lim_q12 && i_next < i_q20_);
+    if (!winds_up) i_q20_ = i_next;
+
+    int32_t u = (base + (i_q20_ >> 8) + 2048) >> 12;  // round to PWM steps
+    out_ = (int16_t)clamp32(u, -out_lim_, out_lim_);
+    return out_;
+}
+
 
 // Gearmotor leg: speed follows duty with a first-order lag. Nothing here is
 // the HIL's model; it only has to be plausible enough to close the loop.
@@ -140,6 +267,113 @@ static void clamps() {
     }
 }
 
+// The AVR-sized update() against the reference, step for step: random
+// gains (across and beyond the parameter ranges, so both multiply paths
+// and every cap are exercised), targets, measurements (up to broken-encoder
+// extremes), gain changes mid-run (bumpless paths) and resets.
+static uint32_t rng_state = 12345u;
+static uint32_t rnd() {
+    rng_state = rng_state * 1664525u + 1013904223u;
+    return rng_state >> 8;
+}
+static float rnd_f(float lo, float hi) { return lo + (hi - lo) * (float)(rnd() & 0xFFFF) / 65535.0f; }
+static int32_t rnd_i(int32_t lo, int32_t hi) { return lo + (int32_t)(rnd() % (uint32_t)(hi - lo + 1)); }
+
+static cfg::PidCfg rnd_gains() {
+    cfg::PidCfg g;
+    bool wild = (rnd() & 3) == 0;  // beyond the parameter ranges too
+    g.kp = rnd_f(0, wild ? 50.0f : 2.0f);
+    g.ki = rnd_f(0, wild ? 200.0f : 5.0f);
+    g.kd = rnd_f(0, wild ? 5.0f : 0.1f);
+    g.output_limit = rnd_f(0, wild ? 1.0f : 0.59f);
+    g.integral_limit = rnd_f(0, 1.0f);
+    switch (rnd() % 8) {
+        case 0: g.kp = 0; break;
+        case 1: g.ki = 0; break;
+        case 2: g.kd = 0; break;
+        case 3: g.output_limit = 0; break;
+        case 4: g.integral_limit = 0; break;
+        default: break;
+    }
+    return g;
+}
+
+static void matches_reference() {
+    long steps = 0, saturated = 0, inside = 0;
+    for (int run = 0; run < 400; ++run) {
+        const cfg::LegCfg& L = cfg::LEGS[run % cfg::LEG_COUNT];
+        cfg::PidCfg g = run < 4 ? cfg::PIDS[run % cfg::LEG_COUNT] : rnd_gains();
+        Pid pid;
+        RefPid ref;
+        pid.configure(g, L);
+        ref.configure(g, L);
+        CHECK_EQ(pid.kp_q12(), ref.kp_q12());
+        CHECK_EQ(pid.ki_q20(), ref.ki_q20());
+        CHECK_EQ(pid.kd_q12(), ref.kd_q12());
+        CHECK_EQ(pid.output_limit(), ref.output_limit());
+        int32_t meas = rnd_i(L.min_counts, L.max_counts), target = rnd_i(L.min_counts, L.max_counts);
+        for (int i = 0; i < 1500; ++i) {
+            uint32_t r = rnd() % 1000;
+            if (r < 5) target = rnd_i(L.min_counts - 500, L.max_counts + 500);
+            else if (r < 7) target = (int32_t)(rnd() << 8) ^ (int32_t)rnd();  // anything
+            // A leg that moves a few counts per tick, sometimes jumps, now
+            // and then a broken encoder.
+            if (r < 3) meas = (int32_t)(rnd() << 8) ^ (int32_t)rnd();
+            else if (r < 10) meas = rnd_i(-20000, 20000);
+            else meas += rnd_i(-6, 6) + (target > meas ? 2 : -2);
+            if (r >= 990) {
+                cfg::PidCfg g2 = rnd_gains();
+                pid.configure(g2, L);
+                ref.configure(g2, L);
+            } else if (r == 989) {
+                pid.reset();
+                ref.reset();
+            }
+            int16_t a = pid.update(target, meas), b = ref.update(target, meas);
+            CHECK_EQ(a, b);
+            CHECK_EQ(pid.integral_q20(), ref.integral_q20());
+            if (a != b || pid.integral_q20() != ref.integral_q20()) {
+                fprintf(stderr, "  run %d step %d: target %ld meas %ld\n", run, i, (long)target, (long)meas);
+                return;
+            }
+            ++steps;
+            if (a == pid.output_limit() || a == -pid.output_limit()) ++saturated;
+            else ++inside;
+        }
+    }
+    printf("  matches the reference: %ld steps (%ld saturated, %ld inside the limits)\n", steps, saturated, inside);
+    CHECK(saturated > 1000 && inside > 1000);
+}
+
+// P only, every error from -ERR_CAP to +ERR_CAP: hits the rounding ties
+// ((sum + 2048) a multiple of 4096) and both saturation edges exactly.
+static void rounding_sweep() {
+    int ties = 0;
+    for (int k = 0; k < 60; ++k) {
+        const cfg::LegCfg& L = cfg::LEGS[0];
+        cfg::PidCfg g = cfg::PIDS[0];
+        g.ki = 0;
+        g.kd = 0;
+        g.kp = k < 20 ? 0.002f * (float)(k + 1) : rnd_f(0, 2.0f);
+        g.output_limit = k % 3 == 0 ? 0.59f : rnd_f(0, 0.59f);
+        Pid pid;
+        RefPid ref;
+        pid.configure(g, L);
+        ref.configure(g, L);
+        for (int32_t m = -8300; m <= 8300; ++m) {
+            int16_t a = pid.update(0, m), b = ref.update(0, m);
+            if (a != b) {
+                CHECK_EQ(a, b);
+                fprintf(stderr, "  kp_q12 %ld meas %ld\n", (long)pid.kp_q12(), (long)m);
+                return;
+            }
+            if (((pid.kp_q12() * (int64_t)m) & 4095) == 2048) ++ties;
+        }
+    }
+    printf("  rounding sweep matches the reference (%d exact ties)\n", ties);
+    CHECK(ties > 100);
+}
+
 int main() {
     step_response(600);
     step_response(1227);
@@ -147,5 +381,7 @@ int main() {
     no_windup_while_saturated();
     derivative_on_measurement_and_bumpless();
     clamps();
+    matches_reference();
+    rounding_sweep();
     return test_report("pid");
 }

@@ -73,6 +73,20 @@ static void round_trip(const char* name, uint8_t type, uint8_t size, uint8_t seq
 static void crc_reference() {
     const uint8_t s[] = {'1', '2', '3', '4', '5', '6', '7', '8', '9'};
     CHECK_EQ(crc16(s, 9), 0x29B1);  // CRC-16/CCITT-FALSE check value
+    // The byte-wise formula against the bit loop it folds, on every
+    // (crc, byte) pair's worth of random states.
+    uint32_t r = 1;
+    for (int i = 0; i < 200000; ++i) {
+        r = r * 1664525u + 1013904223u;
+        uint16_t crc = (uint16_t)(r >> 16);
+        uint8_t byte = (uint8_t)(r >> 8);
+        uint16_t ref = crc ^ (uint16_t)(byte << 8);
+        for (int b = 0; b < 8; ++b) ref = (uint16_t)((ref & 0x8000) ? (ref << 1) ^ 0x1021 : ref << 1);
+        if (crc16_update(crc, byte) != ref) {
+            CHECK_EQ(crc16_update(crc, byte), ref);
+            break;
+        }
+    }
 }
 
 static int feed_all(FrameParser& p, const uint8_t* b, int n, uint8_t* types) {

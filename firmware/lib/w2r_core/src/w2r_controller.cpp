@@ -39,7 +39,9 @@ void Controller::setup() {
 }
 
 void Controller::read_counts() {
-    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) counts_[i] = enc_[i].count(b_);
+    // One critical section for both legs: this runs every inner tick.
+    CriticalSection cs(b_);
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) counts_[i] = enc_[i].count_locked();
 }
 
 void Controller::loop() {
@@ -151,7 +153,10 @@ void Controller::fill_telemetry(proto::Telemetry& m) {
     m.dropped = tx_.dropped();
     m.rx_errors = rx_errors();
     uint32_t enc = 0;
-    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) enc += enc_[i].errors(b_);
+    {
+        CriticalSection cs(b_);
+        for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) enc += enc_[i].errors_locked();
+    }
     m.enc_errors = enc > 0xFFFFu ? 0xFFFFu : (uint16_t)enc;
     // Counter fields are named by the spec; the generated setter knows them.
     proto::set_counters(m, gait_.counters());

@@ -1,92 +1,183 @@
 #include "w2r_estimator.h"
 
-#include <math.h>
+#include <string.h>
 
 #include "w2r_config.h"
+#include "w2r_units.h"
 
 namespace w2r {
 
 namespace {
-const float RAD_TO_DEG = 57.29577951308232f;
-// Beyond this the arithmetic has gone wrong (inf/NaN from a bad parameter);
-// restart from the accelerometer rather than loop forever in wrap180.
-const float SANE_DEG = 1.0e5f;
+const int32_t HALF_TURN = 180L * 65536L;  // Q16 degrees
+const int32_t FULL_TURN = 360L * 65536L;
+const int32_t QUARTER_TURN = 90L * 65536L;
+
+int32_t wrap_q16(int32_t v) {
+    while (v > HALF_TURN) v -= FULL_TURN;
+    while (v <= -HALF_TURN) v += FULL_TURN;
+    return v;
+}
+
+// Round half away from zero of v / 2^shift for shift 8 or 16: the shifts
+// by whole bytes are free on AVR.
+inline int32_t round_shift16(int32_t v) { return v < 0 ? -((-v + 32768L) >> 16) : (v + 32768L) >> 16; }
+inline int32_t round_shift8(int32_t v) { return v < 0 ? -((-v + 128L) >> 8) : (v + 128L) >> 8; }
+
+// floor(num * 2^16 / den) for 0 <= num < den: 16 steps of restoring
+// division in 16 bits (libgcc's 32-bit division is ~600 cycles).
+uint16_t ratio_q16(uint16_t num, uint16_t den) {
+    uint16_t r = num, q = 0;  // r < den <= 32768, so r << 1 fits
+    for (uint8_t i = 0; i < 16; ++i) {
+        r = (uint16_t)(r << 1);
+        q = (uint16_t)(q << 1);
+        if (r >= den) {
+            r = (uint16_t)(r - den);
+            q |= 1;
+        }
+    }
+    return q;
+}
+
+// atan(t) in Q16 degrees for t in Q16 [0, 1): t * P(t^2), P a degree-4
+// polynomial (least-max-error fit of atan(t)/t in degrees) with Q9
+// coefficients; within 0.004 degree of atan over [0, 1]. Every product is
+// 16x16 and every rescale a shift by whole bytes (AVR shifts one bit per
+// instruction, so a >> 15 is a 15-step loop).
+int32_t atan_q16(uint16_t t) {
+    static const int16_t C0 = 29332, C1 = -9690, C2 = 5285, C3 = -2498, C4 = 611;
+    uint16_t z = (uint16_t)((mul_uu(t, t) + 32768UL) >> 16);
+    int16_t acc = C4;
+    acc = (int16_t)(C3 + ((mul_su(acc, z) + 32768L) >> 16));
+    acc = (int16_t)(C2 + ((mul_su(acc, z) + 32768L) >> 16));
+    acc = (int16_t)(C1 + ((mul_su(acc, z) + 32768L) >> 16));
+    acc = (int16_t)(C0 + ((mul_su(acc, z) + 32768L) >> 16));
+    // Q16 * Q9 = Q25 -> Q16, rounded
+    int32_t q = mul_su(acc, t) >> 8;
+    return (q + 1) >> 1;
+}
+
+int32_t step_q32() { return round_to_i32(cfg::GYRO_DPS_PER_LSB * cfg::EST_DT_S * 65536.0f * 65536.0f); }
+
+uint32_t beta_q24(float beta) {
+    if (!(beta > 0)) return 0;
+    if (beta >= 1.0f) return 1UL << 24;
+    return (uint32_t)round_to_i32(beta * 16777216.0f);
+}
 }  // namespace
 
 int32_t round_to_i32(float v) {
+    // |v| < 2^30 (the float's bits below 0x4E800000): no saturation test,
+    // which costs two libgcc float compares on AVR. Same result as below.
+    uint32_t bits;
+    memcpy(&bits, &v, sizeof bits);
+    if ((bits & 0x7FFFFFFFUL) < 0x4E800000UL) return (int32_t)((bits >> 31) ? v - 0.5f : v + 0.5f);
     if (v >= 2147483520.0f) return 2147483647L;
     if (v <= -2147483520.0f) return -2147483647L - 1;
-    return (int32_t)(v >= 0 ? v + 0.5f : v - 0.5f);
+    return (int32_t)(v >= 0 ? v + 0.5f : v - 0.5f);  // NaN lands here, as it always did
 }
 
-Estimator::Estimator() : alpha_(cfg::EST_ALPHA) { reset(); }
+// Rates in the estimator's units from the generated float constants, once
+// (the AVR pays for float only here and in set_tau):
+//   cdps_q8_: omega in cdps * 256 per LSB (exact for the datasheet's
+//             sensitivities, 4.375 .. 70 mdps/LSB);
+//   step_hi_, step_lo_: Q16 degrees per LSB per sample, in Q16, as 16-bit
+//             halves (the high half is 11 for the default spec, < 400 for
+//             any LSM6DS3 scale and rate).
+Estimator::Estimator()
+    : cdps_q8_((int16_t)round_to_i32(cfg::GYRO_DPS_PER_LSB * 100.0f * 256.0f)),
+      step_hi_((int16_t)(step_q32() >> 16)),
+      step_lo_((uint16_t)(step_q32() & 0xFFFF)),
+      beta_q24_(beta_q24(1.0f - cfg::EST_ALPHA)) {
+    reset();
+}
 
 void Estimator::reset() {
-    theta_ = 0;
-    omega_ = 0;
+    theta_q16_ = 0;
+    theta_cdeg_ = 0;
+    omega_cdps_ = 0;
+    gyro_lsb_ = 0;
     turns_ = 0;
     valid_ = false;
 }
 
 void Estimator::set_tau(float tau_s) {
-    // Same discretisation as codegen's EST_ALPHA: samples arrive every EST_DT_S.
-    if (tau_s > 0) alpha_ = tau_s / (tau_s + cfg::EST_DT_S);
+    // Same discretisation as codegen's EST_ALPHA = tau / (tau + dt): samples
+    // arrive every EST_DT_S; 1 - alpha = dt / (tau + dt).
+    if (tau_s > 0) beta_q24_ = beta_q24(cfg::EST_DT_S / (tau_s + cfg::EST_DT_S));
 }
 
-float Estimator::wrap180(float deg) {
-    if (!(deg < SANE_DEG && deg > -SANE_DEG)) return 0;
-    while (deg > 180.0f) deg -= 360.0f;
-    while (deg <= -180.0f) deg += 360.0f;
-    return deg;
+float Estimator::omega_dps() const {
+    return (float)((int32_t)cfg::MOUNT_PITCH_SIGN * gyro_lsb_) * cfg::GYRO_DPS_PER_LSB;
 }
 
-float Estimator::accel_theta_deg(const ImuRaw& r) {
+int32_t Estimator::atan2_q16(int32_t y, int32_t x) {
+    uint16_t ax = (uint16_t)(x < 0 ? -x : x);  // |int16| <= 32768 fits
+    uint16_t ay = (uint16_t)(y < 0 ? -y : y);
+    if (ax == 0 && ay == 0) return 0;
+    int32_t a;
+    if (ay == ax) {
+        a = QUARTER_TURN / 2;
+    } else if (ay > ax) {
+        a = QUARTER_TURN - atan_q16(ratio_q16(ax, ay));
+    } else {
+        a = atan_q16(ratio_q16(ay, ax));
+    }
+    if (x < 0) a = HALF_TURN - a;
+    return y < 0 ? -a : a;
+}
+
+int32_t Estimator::accel_theta_q16(const ImuRaw& r) {
     // atan2 is scale-free, so raw LSB need no conversion to g.
-    float fwd = (float)cfg::MOUNT_FWD_SIGN * (float)r.accel[cfg::MOUNT_FWD_AXIS];
-    float up = (float)cfg::MOUNT_UP_SIGN * (float)r.accel[cfg::MOUNT_UP_AXIS];
-    return atan2f(fwd, up) * RAD_TO_DEG;
-}
-
-float Estimator::gyro_rate_dps(const ImuRaw& r) {
-    return (float)cfg::MOUNT_PITCH_SIGN * (float)r.gyro[cfg::MOUNT_PITCH_AXIS] * cfg::GYRO_DPS_PER_LSB;
+    int32_t fwd = (int32_t)cfg::MOUNT_FWD_SIGN * r.accel[cfg::MOUNT_FWD_AXIS];
+    int32_t up = (int32_t)cfg::MOUNT_UP_SIGN * r.accel[cfg::MOUNT_UP_AXIS];
+    return atan2_q16(fwd, up);
 }
 
 void Estimator::update(const ImuRaw& raw) {
-    float acc = accel_theta_deg(raw);
-    omega_ = gyro_rate_dps(raw);
+    int32_t acc = accel_theta_q16(raw);
+    int16_t g = raw.gyro[cfg::MOUNT_PITCH_AXIS];
+    gyro_lsb_ = g;
+    // omega in cdps, rounded half away from zero (symmetric, so the sign
+    // can be applied last).
+    int32_t oc = round_shift8((int32_t)g * (int32_t)cdps_q8_);
+    omega_cdps_ = cfg::MOUNT_PITCH_SIGN < 0 ? -oc : oc;
+
     if (!valid_) {
         // Start from the accelerometer: no settling transient at power-up.
-        theta_ = wrap180(acc);
+        theta_q16_ = acc;
         valid_ = true;
-        return;
+    } else {
+        // Predict with the gyro: g * step_q32 / 2^16 as two 16x16 products
+        // (g * step_q32 would need 48 bits), rounded: with a long tau a
+        // truncation bias would add up over thousands of samples.
+        int32_t d = mul_ss(g, step_hi_) + ((mul_su(g, step_lo_) + 32768L) >> 16);
+        int32_t pred = theta_q16_ + (cfg::MOUNT_PITCH_SIGN < 0 ? -d : d);
+        // Pull towards the accelerometer by the *wrapped* disagreement, so
+        // -179 vs +179 is a 2 degree error, not 358: err * beta / 2^24 from
+        // 16-bit halves (|err| < 2^24, beta <= 2^24).
+        int32_t err = wrap_q16(acc - pred);
+        int16_t eh = (int16_t)(err >> 16);
+        uint16_t el = (uint16_t)(err & 0xFFFF);
+        int16_t bh = (int16_t)(beta_q24_ >> 16);
+        uint16_t bl = (uint16_t)(beta_q24_ & 0xFFFF);
+        int32_t mid = mul_su(eh, bl) + mul_su(bh, el) + (int32_t)(mul_uu(el, bl) >> 16);
+        int32_t next = pred + mul_ss(eh, bh) * (int32_t)256 + ((mid + 128L) >> 8);
+        // Count the wrap by where the small step lands, not by comparing the
+        // wrapped values, so noise around 0 can never count a turn.
+        int32_t raw_next = theta_q16_ + wrap_q16(next - theta_q16_);
+        if (raw_next <= -HALF_TURN) {
+            if (turns_ < 32767) ++turns_;
+        } else if (raw_next > HALF_TURN) {
+            if (turns_ > -32767) --turns_;
+        }
+        theta_q16_ = wrap_q16(raw_next);
     }
-    // Predict with the gyro, then pull towards the accelerometer by the
-    // *wrapped* disagreement, so -179 vs +179 is a 2 degree error, not 358.
-    float pred = theta_ + omega_ * cfg::EST_DT_S;
-    float err = wrap180(acc - pred);
-    float next = pred + (1.0f - alpha_) * err;
-    if (!(next < SANE_DEG && next > -SANE_DEG)) {
-        reset();
-        return;
-    }
-    // Count the wrap by where the small step lands, not by comparing the
-    // wrapped values, so noise around 0 can never count a turn.
-    float step = wrap180(next - theta_);
-    float raw_next = theta_ + step;
-    if (raw_next <= -180.0f) {
-        if (turns_ < 32767) ++turns_;
-    } else if (raw_next > 180.0f) {
-        if (turns_ > -32767) --turns_;
-    }
-    theta_ = wrap180(raw_next);
-}
-
-int32_t Estimator::theta_cdeg() const {
-    int32_t c = round_to_i32(theta_ * 100.0f);
+    // theta_q16 * 100 / 2^16, rounded half away, from 16-bit halves.
+    int32_t m = theta_q16_ < 0 ? -theta_q16_ : theta_q16_;
+    int32_t c = mul_ss((int16_t)(m >> 16), 100) + (int32_t)((mul_uu((uint16_t)m, 100) + 32768UL) >> 16);
+    if (theta_q16_ < 0) c = -c;
     // -179.996 rounds to -18000, which the (-18000, 18000] convention spells +18000.
-    return c <= -18000L ? c + 36000L : c;
+    theta_cdeg_ = c <= -18000L ? c + 36000L : c;
 }
-
-int32_t Estimator::omega_cdps() const { return round_to_i32(omega_ * 100.0f); }
 
 }  // namespace w2r

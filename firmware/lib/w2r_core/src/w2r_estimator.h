@@ -9,8 +9,15 @@
 // time theta_G wraps from -180 to +180 and decrements on the way back), so
 // the unwrapped angle is theta_G - 360 * turns.
 //
-// Float is fine here: this runs once per IMU sample (OUTER_HZ), not in the
-// 1 kHz loop.
+// Fixed point, not float: the AVR has no FPU, and at OUTER_HZ the float
+// version (atan2f alone is ~3100 cycles, every add, multiply or compare
+// a libgcc call of 70-170) was the largest item of the CPU budget. The
+// angle is kept in Q16 degrees (1/65536 degree), so wrapping and the turn
+// count are integer compares; the tilt comes from an integer atan2 (a
+// rounded division and a degree-9 polynomial, within 0.006 degree of the
+// exact angle); rates and gains are integer constants derived once from
+// the generated float constants. The integer views used by the gait guards
+// and telemetry are computed once per sample.
 #ifndef W2R_ESTIMATOR_H
 #define W2R_ESTIMATOR_H
 
@@ -30,24 +37,32 @@ public:
 
     void update(const ImuRaw& raw);
 
-    float theta_deg() const { return theta_; }
-    float omega_dps() const { return omega_; }
+    float theta_deg() const { return (float)theta_q16_ * (1.0f / 65536.0f); }  // exact
+    float omega_dps() const;
     int16_t turns() const { return turns_; }
     bool valid() const { return valid_; }
 
-    // Integer views used by the gait guards and telemetry; rounding here is
-    // the one place the float estimate becomes the engine's integers.
-    int32_t theta_cdeg() const;   // in (-18000, 18000]
-    int32_t omega_cdps() const;
+    // Integer views used by the gait guards and telemetry: the one place
+    // the estimate becomes the engine's integers, rounded half away from
+    // zero.
+    int32_t theta_cdeg() const { return theta_cdeg_; }  // in (-18000, 18000]
+    int32_t omega_cdps() const { return omega_cdps_; }
+    int32_t theta_q16() const { return theta_q16_; }
 
-    static float accel_theta_deg(const ImuRaw& raw);
-    static float gyro_rate_dps(const ImuRaw& raw);
-    static float wrap180(float deg);
+    // The accelerometer's tilt through the spec's mounting, Q16 degrees in
+    // (-180, 180]; atan2 of two integers (atan2(0, 0) = 0).
+    static int32_t accel_theta_q16(const ImuRaw& raw);
+    static int32_t atan2_q16(int32_t y, int32_t x);
 
 private:
-    float alpha_;
-    float theta_;
-    float omega_;
+    int32_t theta_q16_;
+    int32_t theta_cdeg_;
+    int32_t omega_cdps_;
+    int16_t gyro_lsb_;   // pitch rate as read, before the mounting sign
+    int16_t cdps_q8_;
+    int16_t step_hi_;
+    uint16_t step_lo_;
+    uint32_t beta_q24_;  // 1 - alpha: the accelerometer's share per sample
     int16_t turns_;
     bool valid_;
 };

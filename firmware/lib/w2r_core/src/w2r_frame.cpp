@@ -4,20 +4,29 @@
 
 namespace w2r {
 
-uint16_t crc16_update(uint16_t crc, uint8_t byte) {
-    // Poly 0x1021 a byte at a time without a table: x^16 + x^12 + x^5 + 1
-    // folds into three shifted copies of the top nibble-mixed byte. Eight
-    // times fewer steps than the bit loop, and no 512-byte table in the
-    // 328P's RAM.
-    uint8_t x = (uint8_t)((crc >> 8) ^ byte);
-    x ^= (uint8_t)(x >> 4);
-    return (uint16_t)((crc << 8) ^ ((uint16_t)x << 12) ^ ((uint16_t)x << 5) ^ (uint16_t)x);
-}
-
+// Poly 0x1021 a byte at a time without a table: x^16 + x^12 + x^5 + 1
+// folds into three shifted copies of the top nibble-mixed byte, so
+//   x = (crc >> 8) ^ byte;  x ^= x >> 4;
+//   crc = (crc << 8) ^ (x << 12) ^ (x << 5) ^ x
+// Eight times fewer steps than the bit loop, and no 512-byte table in the
+// 328P's RAM. Written on the two bytes of the CRC separately, because AVR
+// is an 8-bit machine: (x << 12) and (x << 5) only touch the high byte
+// through x << 4 and x >> 3, and the low byte through x << 5, all single-
+// byte shifts; a 16-bit shift by 5 or 12 would cost several times that.
+// The step is written once, inside the loop, so -Os keeps it inline there
+// (a call per byte would double its cost).
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc) {
-    for (uint8_t i = 0; i < len; ++i) crc = crc16_update(crc, data[i]);
+    for (uint8_t i = 0; i < len; ++i) {
+        uint8_t x = (uint8_t)((uint8_t)(crc >> 8) ^ data[i]);
+        x ^= (uint8_t)(x >> 4);
+        uint8_t hi = (uint8_t)((uint8_t)crc ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));
+        uint8_t lo = (uint8_t)((uint8_t)(x << 5) ^ x);
+        crc = (uint16_t)(((uint16_t)hi << 8) | lo);
+    }
     return crc;
 }
+
+uint16_t crc16_update(uint16_t crc, uint8_t byte) { return crc16(&byte, 1, crc); }
 
 uint8_t build_frame(uint8_t type, uint8_t seq, const uint8_t* payload, uint8_t len, uint8_t* out) {
     if (len > proto::MAX_PAYLOAD) return 0;

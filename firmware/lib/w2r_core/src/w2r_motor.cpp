@@ -2,11 +2,11 @@
 
 namespace w2r {
 
-void Motor::drive(Board& b, int16_t duty) {
+void Motor::write(Board& b, int16_t duty) {
     if (duty > cfg::PWM_MAX) duty = cfg::PWM_MAX;
     if (duty < -cfg::PWM_MAX) duty = -cfg::PWM_MAX;
-    // Pins are written on change only: the inner loop calls this at 1 kHz
-    // and three pin writes per leg per tick would be most of its budget.
+    // Again after clamping: an out-of-range duty may clamp to the last one.
+    // Three pin writes per leg per tick would be most of the inner budget.
     if (written_ && duty == last_) return;
     written_ = true;
     last_ = duty;

@@ -27,12 +27,19 @@ public:
     }
 
     // duty in PWM steps, sign = opening direction; clamped to +-PWM_MAX.
-    void drive(Board& b, int16_t duty);
+    // Pins are written on change only: the inner loop calls this at 1 kHz
+    // and mostly with the duty it had, so that test is inline.
+    void drive(Board& b, int16_t duty) {
+        if (written_ && duty == last_) return;
+        write(b, duty);
+    }
     int16_t duty() const { return last_; }
 
     static void enable(Board& b, bool on) { b.pin_write(cfg::STBY_PIN, on); }
 
 private:
+    void write(Board& b, int16_t duty);
+
     uint8_t leg_;
     int16_t last_;
     int8_t mode_;

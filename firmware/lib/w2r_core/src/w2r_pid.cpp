@@ -22,17 +22,31 @@ int32_t native(float v) {
     return k > K_CAP ? K_CAP : k;
 }
 
-int32_t cap_for(int32_t k, int32_t term_cap) {
-    if (k <= 0) return ERR_CAP;
+int16_t cap_for(int32_t k, int32_t term_cap) {
+    if (k <= 0) return (int16_t)ERR_CAP;
     int32_t c = term_cap / k + 1;
-    return c > ERR_CAP ? ERR_CAP : c;
+    return (int16_t)(c > ERR_CAP ? ERR_CAP : c);
+}
+
+inline int16_t clamp16(int16_t v, int16_t cap) { return v < -cap ? (int16_t)-cap : v > cap ? cap : v; }
+
+// k * x for a native gain k in [0, K_CAP] and an x its cap keeps the
+// product inside int32. Split k into 16-bit halves: the low half is one
+// unsigned x signed 16x16->32 multiply (a few MULs on AVR), the high half
+// (zero for most gains) a second one; libgcc's 32x32 multiply would cost
+// several times that.
+inline int32_t mul_gain(int32_t k, int16_t x) {
+    int32_t r = (int32_t)x * (int32_t)(uint16_t)k;
+    int16_t hi = (int16_t)(k >> 16);  // <= K_CAP >> 16 = 256
+    if (hi) r += (int32_t)x * (int32_t)hi * (int32_t)65536;
+    return r;
 }
 }  // namespace
 
 Pid::Pid()
-    : kp_q12_(0), ki_q20_(0), kd_q12_(0), e_cap_p_(ERR_CAP), e_cap_i_(ERR_CAP), d_cap_(ERR_CAP),
-      i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0), prev_meas_(0), last_err_(0),
-      out_lim_(0), out_(0), primed_(false) {}
+    : kp_q12_(0), ki_q20_(0), kd_q12_(0), i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0),
+      prev_meas_(0), lim_q12_(0), sat_q12_(-2048), e_cap_p_((int16_t)ERR_CAP), e_cap_i_((int16_t)ERR_CAP),
+      d_cap_((int16_t)ERR_CAP), last_err_(0), out_lim_(0), out_(0), primed_(false) {}
 
 void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     const float pwm_per_deg = (float)cfg::PWM_MAX / leg.counts_per_deg;  // duty 1.0 = PWM_MAX
@@ -48,6 +62,8 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     float lim = g.output_limit * (float)cfg::PWM_MAX;
     int32_t ol = lim > 0 ? round_to_i32(lim) : 0;
     out_lim_ = (int16_t)(ol > cfg::DUTY_LIMIT_PWM ? cfg::DUTY_LIMIT_PWM : ol);
+    lim_q12_ = (int32_t)out_lim_ * 4096L;
+    sat_q12_ = lim_q12_ - 2048;
     float il = g.integral_limit * (float)cfg::PWM_MAX * 1048576.0f;
     i_lim_q20_ = il > 0 ? (il > 1.0e9f ? 1000000000L : round_to_i32(il)) : 0;  // headroom for i + step
     e_cap_i_ = cap_for(ki_q20_, i_lim_q20_ > 0 ? i_lim_q20_ : 1);
@@ -81,23 +97,34 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
         prev_meas_ = measured;  // no derivative kick on the first tick
         primed_ = true;
     }
-    int32_t e = clamp32(clamp_target(target_counts) - measured, -ERR_CAP, ERR_CAP);
-    int32_t dm = clamp32(measured - prev_meas_, -d_cap_, d_cap_);
+    int16_t e = (int16_t)clamp32(clamp_target(target_counts) - measured, -ERR_CAP, ERR_CAP);
+    int16_t dm = (int16_t)clamp32(measured - prev_meas_, -d_cap_, d_cap_);
     prev_meas_ = measured;
     last_err_ = e;
 
-    int32_t p = kp_q12_ * clamp32(e, -e_cap_p_, e_cap_p_);
-    int32_t d = kd_q12_ * dm;
-    int32_t base = p - d;
-    int32_t lim_q12 = (int32_t)out_lim_ * 4096L;
+    int32_t base = mul_gain(kp_q12_, clamp16(e, e_cap_p_)) - mul_gain(kd_q12_, dm);
 
-    int32_t i_next = clamp32(i_q20_ + ki_q20_ * clamp32(e, -e_cap_i_, e_cap_i_), -i_lim_q20_, i_lim_q20_);
-    int32_t u_next = base + (i_next >> 8);
-    bool winds_up = (e > 0 && u_next > lim_q12 && i_next > i_q20_) || (e < 0 && u_next < -lim_q12 && i_next < i_q20_);
-    if (!winds_up) i_q20_ = i_next;
+    // With no integral step (zero error or gain) i_next would equal i_q20_
+    // (it is always inside its limit), so there is nothing to decide.
+    int32_t di = mul_gain(ki_q20_, clamp16(e, e_cap_i_));
+    if (di != 0) {
+        int32_t i_next = clamp32(i_q20_ + di, -i_lim_q20_, i_lim_q20_);
+        int32_t u_next = base + (i_next >> 8);
+        bool winds_up =
+            (e > 0 && u_next > lim_q12_ && i_next > i_q20_) || (e < 0 && u_next < -lim_q12_ && i_next < i_q20_);
+        if (!winds_up) i_q20_ = i_next;
+    }
 
-    int32_t u = (base + (i_q20_ >> 8) + 2048) >> 12;  // round to PWM steps
-    out_ = (int16_t)clamp32(u, -out_lim_, out_lim_);
+    // out = clamp((sum + 2048) >> 12, +-out_lim), rounding to PWM steps;
+    // inside the limits |sum| < 2^23, so the shift can go through int16.
+    int32_t sum = base + (i_q20_ >> 8);
+    if (sum >= sat_q12_) {
+        out_ = out_lim_;
+    } else if (sum < -sat_q12_) {
+        out_ = (int16_t)-out_lim_;
+    } else {
+        out_ = (int16_t)((int16_t)((sum + 2048) >> 8) >> 4);
+    }
     return out_;
 }
 

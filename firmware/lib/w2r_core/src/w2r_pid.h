@@ -19,6 +19,13 @@
 //   - targets are clamped to the leg's mechanical range.
 // The integral gain is per nominal tick: a late tick integrates one tick's
 // worth (overruns are counted by the scheduler, not compensated).
+//
+// Cost: update() runs twice per inner tick, so its arithmetic is sized for
+// the 8-bit AVR: the error and the derivative fit int16 (they are capped
+// far inside that), each gain product is one or two 16x16->32 multiplies
+// instead of libgcc's 32x32 one, and saturation is decided before rounding
+// so a saturated leg pays no shift. The results are bit for bit those of
+// the plain int32 formulation (firmware/test/test_pid.cpp checks it).
 #ifndef W2R_PID_H
 #define W2R_PID_H
 
@@ -51,11 +58,15 @@ public:
 
 private:
     int32_t kp_q12_, ki_q20_, kd_q12_;
-    int32_t e_cap_p_, e_cap_i_, d_cap_;  // keep every product inside int32
     int32_t i_q20_, i_lim_q20_;
     int32_t min_counts_, max_counts_;
     int32_t prev_meas_;
-    int32_t last_err_;
+    // The output limit in Q12 (anti-windup test), and the same less half a
+    // PWM step: update() decides saturation on the unrounded sum and only
+    // rounds when the output is inside the limits.
+    int32_t lim_q12_, sat_q12_;
+    int16_t e_cap_p_, e_cap_i_, d_cap_;  // keep every product inside int32
+    int16_t last_err_;
     int16_t out_lim_;
     int16_t out_;
     bool primed_;

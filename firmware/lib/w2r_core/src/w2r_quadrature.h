@@ -42,6 +42,10 @@ public:
         CriticalSection cs(b);
         return count_;
     }
+    // For a caller that already holds a CriticalSection (reading both legs
+    // under one costs half the interrupt toggling of two count() calls).
+    int32_t count_locked() const { return count_; }
+    uint16_t errors_locked() const { return errors_; }
     uint16_t errors(Board& b) const {
         CriticalSection cs(b);
         return errors_;

@@ -31,10 +31,31 @@ public:
     bool trip(uint8_t f);
     void clear();
 
-    // Inner-loop rate. True when this call latched a stall fault.
-    bool check_stall(uint8_t leg, uint32_t now_us, int16_t duty, int16_t limit, int32_t counts);
+    // Inner-loop rate (twice per tick), hence inline. True when this call
+    // latched a stall fault.
+    bool check_stall(uint8_t leg, uint32_t now_us, int16_t duty, int16_t limit, int32_t counts) {
+        Watch& w = watch_[leg];
+        int16_t mag = duty < 0 ? (int16_t)-duty : duty;
+        // A zero limit (a parameter set to 0) is "motor off", never saturation.
+        if (limit <= 0 || mag < limit) {
+            w.on = false;
+            return false;
+        }
+        int32_t moved = counts - w.ref_counts;
+        if (!w.on || moved > STALL_JITTER_COUNTS || moved < -STALL_JITTER_COUNTS) {
+            w.on = true;
+            w.since_us = now_us;
+            w.ref_counts = counts;
+            return false;
+        }
+        if (now_us - w.since_us < cfg::STALL_US) return false;
+        return trip(leg == cfg::LEG_FRONT ? proto::FAULT_STALL_FRONT : proto::FAULT_STALL_REAR);
+    }
     // True when this call latched the IMU time-out.
-    bool check_imu(uint32_t now_us, uint32_t last_sample_us);
+    bool check_imu(uint32_t now_us, uint32_t last_sample_us) {
+        if (now_us - last_sample_us <= cfg::IMU_TIMEOUT_US) return false;
+        return trip(proto::FAULT_IMU_TIMEOUT);
+    }
 
 private:
     struct Watch {

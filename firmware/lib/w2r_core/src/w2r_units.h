@@ -8,6 +8,16 @@
 
 namespace w2r {
 
+// 16x16->32 products: a few MULs in a small libgcc routine on AVR, where
+// a 32x32 product (__mulsi3) costs twice that and ties up twice the
+// registers. Signed x signed, signed x unsigned, unsigned x unsigned.
+// Out of line (w2r_units.cpp) on purpose: inlined, gcc folds an operand
+// like (int16_t)(x >> 16) back into the 32-bit x >> 16 and then calls the
+// 32x32 multiply after all; a call boundary keeps the operands 16-bit.
+int32_t mul_ss(int16_t a, int16_t b);
+int32_t mul_su(int16_t a, uint16_t b);
+uint32_t mul_uu(uint16_t a, uint16_t b);
+
 inline int32_t clamp_i32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }
 
 inline int16_t sat_i16(int32_t v) { return (int16_t)clamp_i32(v, -32768L, 32767L); }
