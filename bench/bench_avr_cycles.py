@@ -11,7 +11,12 @@ counts come from TIMER1 at clk/1 around each section, interrupts off.
     python3 bench/bench_avr_cycles.py --json   machine-readable
 
 The SPI bus time of the IMU read is added analytically (simavr does not
-model the SPI clock): bytes per sample x 18 cycles at SCK = 8 MHz.
+model the SPI clock): bytes per sample x 18 cycles at SCK = 8 MHz. The
+benchmark board answers from a register model instead of the SPI data
+register; for the sample burst it implements Board::spi_read (main.cpp
+maps that onto SPI.transfer(buf, n)) by copying from the model, so the
+figure is the firmware's own work plus the modelled bus time, as for the
+single-byte transfers.
 """
 from __future__ import annotations
 

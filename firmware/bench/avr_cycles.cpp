@@ -54,6 +54,12 @@ public:
         }
         return regs_[a & 0x7F];
     }
+    void spi_read(uint8_t* buf, uint8_t n) override {
+        // main.cpp's SPI.transfer(buf, n): its bus time is added per byte
+        // like spi_transfer's; here only the register file is read.
+        spi_bytes += n;
+        for (uint8_t i = 0; i < n; ++i) buf[i] = regs_[(addr_++) & 0x7F];
+    }
     void pin_write(uint8_t pin, bool high) override { digitalWrite(pin, high ? HIGH : LOW); }
     void pwm_write(uint8_t pin, uint8_t duty) override { analogWrite(pin, duty); }
     int serial_read() override { return -1; }

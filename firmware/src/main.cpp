@@ -9,6 +9,7 @@
 // feeds the cycle benchmark; it is not a robot.
 #include <Arduino.h>
 #include <SPI.h>
+#include <string.h>
 
 #include "w2r_config.h"
 #include "w2r_controller.h"
@@ -29,6 +30,10 @@ public:
         SPI.endTransaction();
     }
     uint8_t spi_transfer(uint8_t out) override { return SPI.transfer(out); }
+    void spi_read(uint8_t* buf, uint8_t n) override {
+        memset(buf, 0, n);
+        SPI.transfer(buf, n);
+    }
     void pin_write(uint8_t pin, bool high) override { digitalWrite(pin, high ? HIGH : LOW); }
     void pwm_write(uint8_t pin, uint8_t duty) override { analogWrite(pin, duty); }
     int serial_read() override { return Serial.available() > 0 ? Serial.read() : -1; }

@@ -5,6 +5,7 @@
 
 #include "check.h"
 #include "w2r_gait_engine.h"
+#include "w2r_units.h"
 
 using namespace w2r;
 using namespace w2r::gait;
@@ -41,6 +42,24 @@ struct Script {
 };
 
 static Script sc;
+
+// Leg angles for the guards: floor(counts * cdeg_per_count_q16 / 2^16)
+// with counts clamped to +-32767, for every count and several factors
+// (the spec's, small, large).
+static void counts_to_cdeg_exact() {
+    const int32_t q16s[] = {cfg::LEGS[0].cdeg_per_count_q16, cfg::LEGS[1].cdeg_per_count_q16, 1, 65535, 65536,
+                            240303, 7 * 65536 + 12345, 32767L * 65536 + 65535};
+    long bad = 0;
+    for (int32_t q : q16s) {
+        for (int32_t c = -40000; c <= 40000; ++c) {
+            int64_t cc = c < -32767 ? -32767 : c > 32767 ? 32767 : c;
+            int64_t p = cc * (int64_t)q;
+            int64_t expect = p >= 0 ? p / 65536 : -((-p + 65535) / 65536);
+            if (w2r::counts_to_cdeg(c, q) != expect) ++bad;
+        }
+    }
+    CHECK_EQ(bad, 0);
+}
 
 int main() {
     w2r_gait_trace = trace;
@@ -126,5 +145,6 @@ int main() {
     CHECK_EQ(sc.s.leg_deg[0], (int32_t)((1000LL * cfg::LEGS[0].cdeg_per_count_q16) >> 16));
     CHECK_EQ(sc.s.leg_deg[1], (int32_t)((-7LL * cfg::LEGS[1].cdeg_per_count_q16) >> 16));
     w2r_gait_trace = 0;
+    counts_to_cdeg_exact();
     return test_report("gait");
 }

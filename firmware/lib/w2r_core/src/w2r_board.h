@@ -23,6 +23,12 @@ public:
     virtual void imu_select() = 0;
     virtual void imu_deselect() = 0;
     virtual uint8_t spi_transfer(uint8_t out) = 0;
+    // n bytes clocked in while sending zeros, inside a transaction. A board
+    // with a block transfer overrides it: one virtual call per IMU sample
+    // instead of twelve.
+    virtual void spi_read(uint8_t* buf, uint8_t n) {
+        for (uint8_t i = 0; i < n; ++i) buf[i] = spi_transfer(0);
+    }
 
     // Motor driver pins (numbers from w2r::cfg).
     virtual void pin_write(uint8_t pin, bool high) = 0;

@@ -48,7 +48,7 @@ bool Lsm6ds3::poll(Board& b, ImuRaw& out) {
     uint8_t buf[12];
     b.imu_select();
     b.spi_transfer(SPI_READ | REG_OUTX_L_G);
-    for (uint8_t i = 0; i < sizeof buf; ++i) buf[i] = b.spi_transfer(0);
+    b.spi_read(buf, sizeof buf);
     b.imu_deselect();
     for (uint8_t i = 0; i < 3; ++i) {
         out.gyro[i] = (int16_t)(buf[2 * i] | ((uint16_t)buf[2 * i + 1] << 8));

@@ -17,11 +17,16 @@ void Motor::write(Board& b, int16_t duty) {
     // more than the PID.
     int8_t mode = eff > 0 ? 1 : eff < 0 ? -1 : 0;
     if (!pins_valid_ || mode != mode_) {
+        bool idle_high = cfg::IDLE_BRAKE;
+        bool in1 = mode > 0 || (mode == 0 && idle_high);
+        bool in2 = mode < 0 || (mode == 0 && idle_high);
+        // Only the input that changes (brake <-> run changes one of them).
+        if (!pins_valid_ || in1 != in1_) b.pin_write(L.in1_pin, in1);
+        if (!pins_valid_ || in2 != in2_) b.pin_write(L.in2_pin, in2);
+        in1_ = in1;
+        in2_ = in2;
         pins_valid_ = true;
         mode_ = mode;
-        bool idle_high = cfg::IDLE_BRAKE;
-        b.pin_write(L.in1_pin, mode > 0 || (mode == 0 && idle_high));
-        b.pin_write(L.in2_pin, mode < 0 || (mode == 0 && idle_high));
     }
     if (mode > 0) {
         b.pwm_write(L.pwm_pin, (uint8_t)eff);

@@ -20,7 +20,7 @@ namespace w2r {
 
 class Motor {
 public:
-    Motor() : leg_(0), last_(0), mode_(0), written_(false), pins_valid_(false) {}
+    Motor() : leg_(0), last_(0), mode_(0), written_(false), pins_valid_(false), in1_(false), in2_(false) {}
     void attach(uint8_t leg) {
         leg_ = leg;
         written_ = pins_valid_ = false;
@@ -45,6 +45,7 @@ private:
     int8_t mode_;
     bool written_;
     bool pins_valid_;
+    bool in1_, in2_;  // levels last written (valid with pins_valid_)
 };
 
 }  // namespace w2r

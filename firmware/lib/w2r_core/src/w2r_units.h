@@ -25,11 +25,12 @@ inline int16_t sat_i16(int32_t v) { return (int16_t)clamp_i32(v, -32768L, 32767L
 // centidegrees = floor(counts * cdeg_per_count_q16 / 65536), counts first
 // clamped to +-32767. Split into high and low halves of the Q16 factor so
 // the product never overflows int32 (and needs no 64-bit multiply on AVR).
+// Both products are 16x16 (the high half of an int32 always fits int16).
 inline int32_t counts_to_cdeg(int32_t counts, int32_t cdeg_per_count_q16) {
-    int32_t c = clamp_i32(counts, -32767L, 32767L);
-    int32_t hi = cdeg_per_count_q16 >> 16;
-    int32_t lo = cdeg_per_count_q16 & 0xFFFFL;
-    return c * hi + ((c * lo) >> 16);
+    int16_t c = (int16_t)clamp_i32(counts, -32767L, 32767L);
+    int16_t hi = (int16_t)(cdeg_per_count_q16 >> 16);
+    uint16_t lo = (uint16_t)(cdeg_per_count_q16 & 0xFFFFL);
+    return mul_ss(c, hi) + (mul_su(c, lo) >> 16);
 }
 
 }  // namespace w2r
