@@ -197,6 +197,20 @@ def test_fault_encoder_stuck_trips_stall_and_zeroes_duty(spec):
     assert all(row["front_duty"] == row["rear_duty"] == "0.0000" for row in faulted)
 
 
+def test_fault_encoder_stuck_rear_trips_despite_short_saturations(spec):
+    # The rear leg saturates only while S3 opens it (~0.4 s, under stall_s);
+    # saturated time adds up across revolutions until the encoder moves, so a
+    # dead rear encoder still trips within a few revolutions.
+    stuck, stall = 2.0, spec[0].stall_s
+    r = run_once(spec, "roll", faults=[("encoder-stuck", "rear", stuck)])
+    faulted = fault_rows(r, "stall_rear")
+    assert faulted, "a dead rear encoder is reported"
+    first = float(faulted[0]["t_s"])
+    assert stuck + stall <= first + 0.01 <= stuck + 3 * 1.25 + 0.02
+    assert all(row["front_duty"] == row["rear_duty"] == "0.0000" for row in faulted)
+    assert all(row["state"] == "STOP" for row in faulted)
+
+
 # ------------------------------------------------------------ differential
 
 

@@ -172,6 +172,28 @@ static void stall_trips() {
     CHECK_EQ(c.duty(0), 0);  // target = position: nothing to do
 }
 
+// Saturation in bursts shorter than STALL_US with a dead encoder still trips;
+// any encoder motion starts the sum again.
+static void stall_sums_short_saturations() {
+    Safety s;
+    const int16_t lim = cfg::DUTY_LIMIT_PWM;
+    const uint32_t burst = cfg::STALL_US / 3 + 1000;
+    uint32_t t = 0;
+    for (int k = 0; k < 2; ++k) {  // two bursts, each under STALL_US
+        for (uint32_t u = 0; u < burst; u += 1000) CHECK(!s.check_stall(1, t += 1000, lim, lim, 500));
+        for (int i = 0; i < 300; ++i) CHECK(!s.check_stall(1, t += 1000, 3, lim, 500));  // idle: not summed
+    }
+    bool tripped = false;
+    for (uint32_t u = 0; u < burst && !tripped; u += 1000) tripped = s.check_stall(1, t += 1000, -lim, lim, 500);
+    CHECK(tripped);
+    CHECK_EQ(s.fault(), FAULT_STALL_REAR);
+    s.clear();
+    // A moving encoder never trips, however long the saturation lasts.
+    int32_t c = 0;
+    for (uint32_t u = 0; u < 3 * cfg::STALL_US; u += 1000) CHECK(!s.check_stall(0, t += 1000, lim, lim, c += 3));
+    CHECK_EQ(s.fault(), FAULT_NONE);
+}
+
 static void imu_timeout_trips() {
     fresh();
     Controller c(board);
@@ -316,6 +338,7 @@ int main() {
     boot_and_telemetry();
     full_ring_drops_not_blocks();
     stall_trips();
+    stall_sums_short_saturations();
     imu_timeout_trips();
     imu_absent();
     commands();

@@ -10,7 +10,12 @@ bool Safety::trip(uint8_t f) {
 
 void Safety::clear() {
     fault_ = proto::FAULT_NONE;
-    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) watch_[i].on = false;
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
+        watch_[i].on = false;
+        watch_[i].last_us = 0;
+        watch_[i].stalled_us = 0;
+        watch_[i].ref_counts = 0;
+    }
 }
 
 }  // namespace w2r

@@ -3,9 +3,9 @@
 // STOP_STATE). The first fault is kept until the host clears it, so the
 // cause a user sees in telemetry is the one that stopped the robot.
 //
-//   stall: |duty| at the output limit while the encoder has not moved for
-//          cfg::STALL_US (a leg against an obstacle, a dead encoder, a
-//          disconnected motor) -> FAULT_STALL_FRONT / FAULT_STALL_REAR;
+//   stall: |duty| at the output limit for a total of cfg::STALL_US while
+//          the encoder has not moved (a leg against an obstacle, a dead
+//          encoder, a disconnected motor) -> FAULT_STALL_FRONT / _REAR;
 //   IMU:   absent at start-up -> FAULT_IMU_ABSENT; no sample for
 //          cfg::IMU_TIMEOUT_US -> FAULT_IMU_TIMEOUT.
 #ifndef W2R_SAFETY_H
@@ -33,22 +33,30 @@ public:
 
     // Inner-loop rate (twice per tick), hence inline. True when this call
     // latched a stall fault.
+    //
+    // Saturated time is summed until the encoder moves, not reset when the
+    // duty drops: a dead encoder on a leg that saturates only briefly per
+    // cycle (the rear leg opens for ~0.4 s in S3, less than cfg::STALL_US,
+    // then reads "at target" when the gait closes it again) must still trip.
     bool check_stall(uint8_t leg, uint32_t now_us, int16_t duty, int16_t limit, int32_t counts) {
         Watch& w = watch_[leg];
+        int32_t moved = counts - w.ref_counts;
+        if (moved > STALL_JITTER_COUNTS || moved < -STALL_JITTER_COUNTS) {
+            w.ref_counts = counts;
+            w.stalled_us = 0;
+            w.on = false;
+            return false;
+        }
         int16_t mag = duty < 0 ? (int16_t)-duty : duty;
         // A zero limit (a parameter set to 0) is "motor off", never saturation.
         if (limit <= 0 || mag < limit) {
             w.on = false;
             return false;
         }
-        int32_t moved = counts - w.ref_counts;
-        if (!w.on || moved > STALL_JITTER_COUNTS || moved < -STALL_JITTER_COUNTS) {
-            w.on = true;
-            w.since_us = now_us;
-            w.ref_counts = counts;
-            return false;
-        }
-        if (now_us - w.since_us < cfg::STALL_US) return false;
+        if (w.on) w.stalled_us += now_us - w.last_us;
+        w.on = true;
+        w.last_us = now_us;
+        if (w.stalled_us < cfg::STALL_US) return false;
         return trip(leg == cfg::LEG_FRONT ? proto::FAULT_STALL_FRONT : proto::FAULT_STALL_REAR);
     }
     // True when this call latched the IMU time-out.
@@ -59,9 +67,10 @@ public:
 
 private:
     struct Watch {
-        bool on;
-        uint32_t since_us;
-        int32_t ref_counts;
+        bool on;              // saturated at the previous check
+        uint32_t last_us;     // time of the previous saturated check
+        uint32_t stalled_us;  // saturated time since the encoder last moved
+        int32_t ref_counts;   // where the encoder last moved to
     };
     Watch watch_[cfg::LEG_COUNT];
     uint8_t fault_;
