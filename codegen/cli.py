@@ -61,6 +61,15 @@ def _summary(model, ctx, roundings, written, out_dir) -> str:
 
 
 def main(argv=None) -> int:
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        # `w2r-codegen gait.yaml | head`: the files are written; the reader left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="w2r-codegen", description="Validate a walk2roll gait spec and generate the firmware tables and protocol.")
     ap.add_argument("spec", help="the gait spec (YAML), e.g. gait.yaml")
     ap.add_argument("-o", "--out", help=f"output folder (default: {DEFAULT_OUT} beside the spec)")
