@@ -17,6 +17,16 @@ register; for the sample burst it implements Board::spi_read (main.cpp
 maps that onto SPI.transfer(buf, n)) by copying from the model, so the
 figure is the firmware's own work plus the modelled bus time, as for the
 single-byte transfers.
+
+The IMU is paced by its INT1 data-ready line: the benchmark board models
+the line as the chip drives it (high while a routed XLDA/GDA flag is set;
+the burst read clears the flags) and charges a digitalRead of a plain 328P
+input for each read of it (main.cpp's pin 31 does not exist on the proxy).
+"IMU read" is therefore line + STATUS + burst per sample. The idle loop()
+pass ("loop_pass": no sample, nothing due) is measured with the line low,
+after two untimed passes that run the tick and the frame which came due
+while the sections were driven one by one; before the INT1 pacing it ran
+with a sample always pending and so timed an outer step, not an idle pass.
 """
 from __future__ import annotations
 
@@ -116,7 +126,8 @@ def main(argv=None) -> int:
     print(f"{'total':44} {'':>11} {'':>7} {'':>7} {'':>8} {a['total_share_mean']:>8.1f}% {a['total_share_max']:>7.1f}%"
           f"   target <= {TARGET_SHARE:.0f} %: {verdict}")
     print(f"  PID update alone: {a['pid_update_cycles']} cycles; encoder ISR body: {a['encoder_edge_cycles']} cycles per edge "
-          f"(+ the core's attachInterrupt dispatch); IMU read {a['spi_bytes']} SPI bytes per sample")
+          f"(+ the core's attachInterrupt dispatch); IMU read {a['spi_bytes']} SPI bytes per sample; "
+          f"idle loop() pass {a['loop_pass_cycles']} cycles")
     print("baseline (original sketches): one loop of IMU read + state switch + 2 PIDs + a blocking 9600-baud text line,"
           " about 16-24 loops per second")
     inner_hz = a["rows"][1]["hz"]

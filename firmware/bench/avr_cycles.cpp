@@ -19,7 +19,6 @@ public:
     BenchBoard() : first_(false), addr_(0), read_(false) {
         for (uint8_t i = 0; i < sizeof regs_; ++i) regs_[i] = 0;
         regs_[w2r::Lsm6ds3::REG_WHO_AM_I] = w2r::cfg::IMU_WHO_AM_I;
-        regs_[w2r::Lsm6ds3::REG_STATUS] = 0x03;  // always a fresh sample
     }
     uint32_t micros() override { return fake_us; }
     void irq_disable() override { noInterrupts(); }
@@ -59,8 +58,18 @@ public:
         // like spi_transfer's; here only the register file is read.
         spi_bytes += n;
         for (uint8_t i = 0; i < n; ++i) buf[i] = regs_[(addr_++) & 0x7F];
+        regs_[w2r::Lsm6ds3::REG_STATUS] = 0;  // the burst consumed the sample
     }
     void pin_write(uint8_t pin, bool high) override { digitalWrite(pin, high ? HIGH : LOW); }
+    bool pin_read(uint8_t pin) override {
+        // main.cpp's digitalRead(31) would run past the 328P's pin tables:
+        // the same call on pin 2 (a plain input, no timer, like PC7 on the
+        // megaAVR) stands in for its cost; the level is INT1 as the chip
+        // drives it (data-ready routed in INT1_CTRL and an unread sample).
+        bool level = digitalRead(2) == HIGH;
+        if (pin != w2r::cfg::IMU_INT_PIN) return level;
+        return (regs_[w2r::Lsm6ds3::REG_INT1_CTRL] & regs_[w2r::Lsm6ds3::REG_STATUS] & 0x03) != 0;
+    }
     void pwm_write(uint8_t pin, uint8_t duty) override { analogWrite(pin, duty); }
     int serial_read() override { return -1; }
     int serial_room() override { return 63; }
@@ -72,6 +81,7 @@ public:
         put16(w2r::Lsm6ds3::REG_OUTX_L_G, gx);
         put16(w2r::Lsm6ds3::REG_OUTX_L_G + 8, ay);
         put16(w2r::Lsm6ds3::REG_OUTX_L_G + 10, az);
+        regs_[w2r::Lsm6ds3::REG_STATUS] = 0x03;  // XLDA | GDA: a fresh pair
     }
 
     uint32_t fake_us = 0;
@@ -215,8 +225,13 @@ void setup() {
     }
     report("pid_update", pid);
     report("motor_drive", motor);
-    // One loop() pass with nothing due (polls the IMU status, reads serial).
-    board.set_sample(0, 8000, 0);
+    // One loop() pass with nothing due: no sample (INT1 low, so no bus
+    // traffic), no inner tick or telemetry (the fake clock stands still),
+    // nothing from the host. What every pass between the due work costs.
+    // Two untimed passes first: they run the inner tick and the telemetry
+    // frame that came due while the steps above were driven one by one.
+    controller.loop();
+    controller.loop();
     for (int i = 0; i < 20; ++i) {
         t_start();
         controller.loop();

@@ -6,7 +6,10 @@
 // HIL (its Arduino shim) and for the ATmega328P proxy build (firmware/avr).
 // On the proxy the IMU pins (30, 31) and the encoder pins' interrupts do not
 // exist: that build checks that the firmware compiles, links and fits, and
-// feeds the cycle benchmark; it is not a robot.
+// feeds the cycle benchmark; it is not a robot. In particular pin_read(31),
+// the IMU's data-ready line (PC7 on the UNO WiFi Rev2), compiles there to a
+// digitalRead past the classic core's pin tables: meaningless on a 328P, and
+// never run (the benchmark has its own board).
 #include <Arduino.h>
 #include <SPI.h>
 #include <string.h>
@@ -35,6 +38,8 @@ public:
         SPI.transfer(buf, n);
     }
     void pin_write(uint8_t pin, bool high) override { digitalWrite(pin, high ? HIGH : LOW); }
+    // IMU_INT_PIN: the LSM6DS3's INT1 (data-ready), polled every loop() pass.
+    bool pin_read(uint8_t pin) override { return digitalRead(pin) == HIGH; }
     void pwm_write(uint8_t pin, uint8_t duty) override { analogWrite(pin, duty); }
     int serial_read() override { return Serial.available() > 0 ? Serial.read() : -1; }
     int serial_room() override { return Serial.availableForWrite(); }

@@ -30,6 +30,8 @@ public:
         room = 63;
         overflow = false;
         spi_bytes = 0;
+        int1_force = -1;
+        pin_reads = 0;
     }
 
     // Latch a sample into the output registers and raise XLDA|GDA.
@@ -77,6 +79,16 @@ public:
         return 0;
     }
     void pin_write(uint8_t pin, bool high) override { pins[pin] = high; }
+    // The IMU's INT1 as the chip drives it: high while a data-ready flag
+    // routed in INT1_CTRL is set (level mode); int1_force 0 / 1 stands for a
+    // broken line stuck low / high. Other pins read what was written.
+    bool pin_read(uint8_t pin) override {
+        ++pin_reads;
+        if (pin != w2r::cfg::IMU_INT_PIN) return pins[pin];
+        if (int1_force >= 0) return int1_force != 0;
+        if (absent) return false;
+        return (regs[w2r::Lsm6ds3::REG_INT1_CTRL] & regs[w2r::Lsm6ds3::REG_STATUS] & 0x03) != 0;
+    }
     void pwm_write(uint8_t pin, uint8_t duty) override { pwm[pin] = duty; }
     int serial_read() override { return rx_pos < rx_len ? rx[rx_pos++] : -1; }
     int serial_room() override { return room; }
@@ -99,6 +111,8 @@ public:
     int tx_len;
     int room;
     long spi_bytes;
+    int int1_force;
+    long pin_reads;
 
 private:
     void put16(int reg, int16_t v) {

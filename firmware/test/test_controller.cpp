@@ -101,6 +101,7 @@ static void boot_and_telemetry() {
     CHECK_EQ(board.regs[0x12], cfg::IMU_CTRL3_C);
     CHECK_EQ(board.regs[0x10], cfg::IMU_CTRL1_XL);
     CHECK_EQ(board.regs[0x11], cfg::IMU_CTRL2_G);
+    CHECK_EQ(board.regs[0x0D], 0x03);  // INT1_CTRL: DRDY_XL | DRDY_G
     run(c, 1000000);
     Rx r;
     collect(r);
@@ -211,6 +212,63 @@ static void imu_timeout_trips() {
     run(c, 100000);
     CHECK_EQ(c.fault(), FAULT_NONE);
     CHECK(board.pins[cfg::STBY_PIN]);
+}
+
+// Pacing by INT1: a pass with the line low costs no bus traffic; every
+// sample is still consumed; a broken line (stuck low or high) ends in the
+// time-out fault, and no loop() pass waits for it.
+static void imu_int1_pacing() {
+    fresh();
+    Controller c(board);
+    c.setup();
+    run(c, 100000);
+    CHECK_EQ(c.fault(), FAULT_NONE);
+    // Idle: line low, no sample: not one SPI byte.
+    long bytes = board.spi_bytes, reads = board.pin_reads;
+    for (int i = 0; i < 10; ++i) {
+        board.now_us += 50;
+        c.loop();
+    }
+    CHECK_EQ(board.spi_bytes, bytes);
+    CHECK_EQ(board.pin_reads, reads + 10);
+    // A sample raises the line; one pass reads it (STATUS + burst) and the
+    // read clears it, so the next pass is idle again.
+    ImuRaw s = upright();
+    s.gyro[0] = 123;
+    board.imu_sample(s);
+    CHECK(board.pin_read(cfg::IMU_INT_PIN));
+    board.now_us += 50;
+    c.loop();
+    CHECK_EQ(board.spi_bytes, bytes + 2 + 13);
+    CHECK(!board.pin_read(cfg::IMU_INT_PIN));
+    board.now_us += 50;
+    c.loop();
+    CHECK_EQ(board.spi_bytes, bytes + 15);
+    Rx r;
+    run(c, 20000);
+    collect(r);
+    CHECK_EQ(c.fault(), FAULT_NONE);
+
+    // Stuck high with samples: they still arrive (STATUS decides), no fault.
+    board.int1_force = 1;
+    run(c, 3 * cfg::IMU_TIMEOUT_US);
+    CHECK_EQ(c.fault(), FAULT_NONE);
+    // Stuck high and the chip silent: every pass reads STATUS, finds
+    // nothing, returns; the time-out trips.
+    run(c, cfg::IMU_TIMEOUT_US + 5000, false);
+    CHECK_EQ(c.fault(), FAULT_IMU_TIMEOUT);
+
+    // Never high although the chip has samples: the time-out trips too.
+    fresh();
+    Controller d(board);
+    d.setup();
+    run(d, 100000);
+    CHECK_EQ(d.fault(), FAULT_NONE);
+    board.int1_force = 0;
+    run(d, cfg::IMU_TIMEOUT_US + 5000);
+    CHECK_EQ(d.fault(), FAULT_IMU_TIMEOUT);
+    CHECK(!board.pins[cfg::STBY_PIN]);
+    CHECK_EQ(d.duty(0), 0);
 }
 
 static void imu_absent() {
@@ -340,6 +398,7 @@ int main() {
     stall_trips();
     stall_sums_short_saturations();
     imu_timeout_trips();
+    imu_int1_pacing();
     imu_absent();
     commands();
     return test_report("controller");

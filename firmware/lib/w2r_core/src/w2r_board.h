@@ -30,8 +30,11 @@ public:
         for (uint8_t i = 0; i < n; ++i) buf[i] = spi_transfer(0);
     }
 
-    // Motor driver pins (numbers from w2r::cfg).
+    // Digital pins (numbers from w2r::cfg): the motor driver's inputs, and
+    // the IMU's data-ready line, read on every loop() pass, so a plain
+    // digitalRead, nothing slower.
     virtual void pin_write(uint8_t pin, bool high) = 0;
+    virtual bool pin_read(uint8_t pin) = 0;
     virtual void pwm_write(uint8_t pin, uint8_t duty) = 0;
 
     // Serial link. serial_room() is the free space in the transmit ring;

@@ -33,16 +33,20 @@ bool Lsm6ds3::begin(Board& b) {
     // CTRL3_C first: BDU must hold before the first sample is latched, and
     // IF_INC before any burst.
     write_reg(b, REG_CTRL3_C, cfg::IMU_CTRL3_C);
+    // Data-ready to INT1 before the output rates start the samples, so the
+    // line rises with the very first one.
+    write_reg(b, REG_INT1_CTRL, INT1_ROUTE);
     write_reg(b, REG_CTRL1_XL, cfg::IMU_CTRL1_XL);
     write_reg(b, REG_CTRL2_G, cfg::IMU_CTRL2_G);
-    present_ = read_reg(b, REG_CTRL3_C) == cfg::IMU_CTRL3_C &&
+    // Read back like the rest: a chip that drops the routing would leave
+    // poll() waiting for a line that never rises.
+    present_ = read_reg(b, REG_CTRL3_C) == cfg::IMU_CTRL3_C && read_reg(b, REG_INT1_CTRL) == INT1_ROUTE &&
                read_reg(b, REG_CTRL1_XL) == cfg::IMU_CTRL1_XL &&
                read_reg(b, REG_CTRL2_G) == cfg::IMU_CTRL2_G;
     return present_;
 }
 
-bool Lsm6ds3::poll(Board& b, ImuRaw& out) {
-    if (!present_) return false;
+bool Lsm6ds3::read_sample(Board& b, ImuRaw& out) {
     const uint8_t ready = STATUS_XLDA | STATUS_GDA;
     if ((read_reg(b, REG_STATUS) & ready) != ready) return false;
     uint8_t buf[12];

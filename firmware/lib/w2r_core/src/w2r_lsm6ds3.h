@@ -1,13 +1,27 @@
 // LSM6DS3 / LSM6DS3TR-C over SPI: identity check, configuration from the
-// spec (w2r::cfg::IMU_CTRL*), and data-ready polling of the status register.
-// Polling rather than the INT1 line keeps the board layer to SPI alone; one
-// poll is two bytes on the bus.
+// spec (w2r::cfg::IMU_CTRL*), and data-ready pacing by the INT1 line.
+//
+// begin() routes both data-ready flags to INT1 (INT1_CTRL = INT1_DRDY_XL |
+// INT1_DRDY_G; DRDY_PULSED stays at its power-up 0, so the line is a level:
+// high while either sensor holds an unread sample). poll() runs on every
+// loop() pass; it reads the line (one digital read through the Board) and
+// touches the bus only when it is high. Reading STATUS_REG over SPI on every
+// pass instead cost a chip-select cycle and two bytes per pass: idle-loop
+// time on the AVR, and the largest cost per step in the HIL.
+//
+// Once the line is high, STATUS_REG is still checked for XLDA and GDA both
+// (the line is their OR, and a pair is only taken whole), so the samples
+// consumed, and when, are exactly those of status polling. A broken line
+// cannot hang anything: stuck high, every pass reads STATUS as before (and
+// finds nothing new); never high, no sample arrives and the controller's
+// IMU time-out (cfg::IMU_TIMEOUT_US) trips FAULT_IMU_TIMEOUT.
 #ifndef W2R_LSM6DS3_H
 #define W2R_LSM6DS3_H
 
 #include <stdint.h>
 
 #include "w2r_board.h"
+#include "w2r_config.h"
 
 namespace w2r {
 
@@ -20,6 +34,7 @@ struct ImuRaw {
 class Lsm6ds3 {
 public:
     // Register map (datasheet). Register *values* come from w2r::cfg.
+    static const uint8_t REG_INT1_CTRL = 0x0D;
     static const uint8_t REG_WHO_AM_I = 0x0F;
     static const uint8_t REG_CTRL1_XL = 0x10;
     static const uint8_t REG_CTRL2_G = 0x11;
@@ -28,6 +43,10 @@ public:
     static const uint8_t REG_OUTX_L_G = 0x22;
     static const uint8_t STATUS_XLDA = 0x01;
     static const uint8_t STATUS_GDA = 0x02;
+    static const uint8_t INT1_DRDY_XL = 0x01;
+    static const uint8_t INT1_DRDY_G = 0x02;
+    // Driver policy, not a spec value: the pacing needs both routed.
+    static const uint8_t INT1_ROUTE = INT1_DRDY_XL | INT1_DRDY_G;
 
     Lsm6ds3() : id_(0), present_(false) {}
 
@@ -35,8 +54,14 @@ public:
     // keep its configuration (a floating bus reads 0xFF, a shorted 0x00).
     bool begin(Board& b);
 
-    // True when a new accel+gyro pair was latched and has been read.
-    bool poll(Board& b, ImuRaw& out);
+    // True when a new accel+gyro pair was latched and has been read. Cheap
+    // while the data-ready line (cfg::IMU_INT_PIN) is low: no bus traffic.
+    bool poll(Board& b, ImuRaw& out) {
+        if (!present_ || !b.pin_read(cfg::IMU_INT_PIN)) return false;
+        return read_sample(b, out);
+    }
+    // The line is high: STATUS_REG check (XLDA and GDA) and the burst read.
+    bool read_sample(Board& b, ImuRaw& out);
 
     uint8_t id() const { return id_; }
     bool present() const { return present_; }
