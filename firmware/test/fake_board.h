@@ -32,6 +32,7 @@ public:
         spi_bytes = 0;
         int1_force = -1;
         pin_reads = 0;
+        pwm_writes = 0;
     }
 
     // Latch a sample into the output registers and raise XLDA|GDA.
@@ -89,7 +90,10 @@ public:
         if (absent) return false;
         return (regs[w2r::Lsm6ds3::REG_INT1_CTRL] & regs[w2r::Lsm6ds3::REG_STATUS] & 0x03) != 0;
     }
-    void pwm_write(uint8_t pin, uint8_t duty) override { pwm[pin] = duty; }
+    void pwm_write(uint8_t pin, uint8_t duty) override {
+        pwm[pin] = duty;
+        ++pwm_writes;
+    }
     int serial_read() override { return rx_pos < rx_len ? rx[rx_pos++] : -1; }
     int serial_room() override { return room; }
     void serial_write(const uint8_t* data, uint8_t len) override {
@@ -113,6 +117,7 @@ public:
     long spi_bytes;
     int int1_force;
     long pin_reads;
+    long pwm_writes;
 
 private:
     void put16(int reg, int16_t v) {

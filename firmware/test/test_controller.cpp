@@ -271,6 +271,43 @@ static void imu_int1_pacing() {
     CHECK_EQ(d.duty(0), 0);
 }
 
+// The motor channel: direction pins per the truth table, PWM = |duty|, and
+// the PWM written only when its value changes (a reversal at the same
+// magnitude rewrites the inputs, not the PWM).
+static void motor_writes() {
+    fresh();
+    const cfg::LegCfg& L = cfg::LEGS[0];
+    Motor m;
+    m.attach(0);
+    m.drive(board, 0);
+    CHECK_EQ(board.pins[L.in1_pin], cfg::IDLE_BRAKE);
+    CHECK_EQ(board.pins[L.in2_pin], cfg::IDLE_BRAKE);
+    CHECK_EQ(board.pwm[L.pwm_pin], cfg::IDLE_BRAKE ? 0 : cfg::PWM_MAX);
+    long w = board.pwm_writes;
+    bool fwd = L.direction > 0;
+    m.drive(board, 40);
+    CHECK_EQ(board.pins[L.in1_pin], fwd);
+    CHECK_EQ(board.pins[L.in2_pin], !fwd);
+    CHECK_EQ(board.pwm[L.pwm_pin], 40);
+    CHECK_EQ(board.pwm_writes, w + 1);
+    m.drive(board, 40);
+    CHECK_EQ(board.pwm_writes, w + 1);
+    m.drive(board, -40);
+    CHECK_EQ(board.pins[L.in1_pin], !fwd);
+    CHECK_EQ(board.pins[L.in2_pin], fwd);
+    CHECK_EQ(board.pwm[L.pwm_pin], 40);
+    CHECK_EQ(board.pwm_writes, w + 1);  // same value: not rewritten
+    CHECK_EQ(m.duty(), -40);
+    m.drive(board, -300);  // clamped
+    CHECK_EQ(board.pwm[L.pwm_pin], cfg::PWM_MAX);
+    CHECK_EQ(m.duty(), -cfg::PWM_MAX);
+    CHECK_EQ(board.pwm_writes, w + 2);
+    m.drive(board, 0);
+    CHECK_EQ(board.pins[L.in1_pin], cfg::IDLE_BRAKE);
+    CHECK_EQ(board.pins[L.in2_pin], cfg::IDLE_BRAKE);
+    CHECK_EQ(board.pwm[L.pwm_pin], cfg::IDLE_BRAKE ? 0 : cfg::PWM_MAX);
+}
+
 static void imu_absent() {
     fresh();
     board.absent = true;
@@ -399,6 +436,7 @@ int main() {
     stall_sums_short_saturations();
     imu_timeout_trips();
     imu_int1_pacing();
+    motor_writes();
     imu_absent();
     commands();
     return test_report("controller");

@@ -20,9 +20,17 @@ namespace w2r {
 
 class Motor {
 public:
-    Motor() : leg_(0), last_(0), mode_(0), written_(false), pins_valid_(false), in1_(false), in2_(false) {}
+    Motor()
+        : in1_pin_(0), in2_pin_(0), pwm_pin_(0), reverse_(false), last_(0), mode_(0), pwm_(0), written_(false),
+          pins_valid_(false), in1_(false), in2_(false) {}
+    // The leg's pins and direction are copied here once: write() runs in
+    // the inner tick and indexing cfg::LEGS there costs a multiply per call.
     void attach(uint8_t leg) {
-        leg_ = leg;
+        const cfg::LegCfg& L = cfg::LEGS[leg];
+        in1_pin_ = L.in1_pin;
+        in2_pin_ = L.in2_pin;
+        pwm_pin_ = L.pwm_pin;
+        reverse_ = L.direction < 0;
         written_ = pins_valid_ = false;
     }
 
@@ -40,9 +48,11 @@ public:
 private:
     void write(Board& b, int16_t duty);
 
-    uint8_t leg_;
+    uint8_t in1_pin_, in2_pin_, pwm_pin_;
+    bool reverse_;  // LegCfg.direction < 0
     int16_t last_;
     int8_t mode_;
+    uint8_t pwm_;  // PWM value last written (valid with pins_valid_)
     bool written_;
     bool pins_valid_;
     bool in1_, in2_;  // levels last written (valid with pins_valid_)

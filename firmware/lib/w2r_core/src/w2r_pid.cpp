@@ -32,32 +32,40 @@ inline int16_t clamp16(int16_t v, int16_t cap) { return v < -cap ? (int16_t)-cap
 
 // k * x for a native gain k in [0, K_CAP] and an x its cap keeps the
 // product inside int32. Split k into 16-bit halves: the low half is one
-// unsigned x signed 16x16->32 multiply (a few MULs on AVR), the high half
-// (zero for most gains) a second one; libgcc's 32x32 multiply would cost
-// several times that.
-inline int32_t mul_gain(int32_t k, int16_t x) {
-    int32_t r = (int32_t)x * (int32_t)(uint16_t)k;
-    int16_t hi = (int16_t)(k >> 16);  // <= K_CAP >> 16 = 256
-    if (hi) r += (int32_t)x * (int32_t)hi * (int32_t)65536;
+// unsigned x signed 16x16->32 multiply (a few MULs on AVR). The high half
+// (hi <= K_CAP >> 16 = 256; zero for most gains, 3 for the spec's kd) times
+// x fits int16: lo and hi have the same sign, so |hi * x| <= |k * x| / 65536
+// <= (1e9 + K_CAP) / 65536 < 15600 under the caps (TERM_CAP_Q12 for kp and
+// kd, the integral limit <= 1e9 for ki). So it is a 16-bit product, inline
+// on AVR, placed in the high word: no second libgcc call. The unsigned
+// detour keeps the shift defined for negative products; the result is the
+// same int32 k * x either way.
+inline int32_t mul_gain(const Pid::Gain& k, int16_t x) {
+    int32_t r = (int32_t)x * (int32_t)k.lo;
+    if (k.hi) r += (int32_t)((uint32_t)(uint16_t)(int16_t)(x * k.hi) << 16);
     return r;
 }
 }  // namespace
 
 Pid::Pid()
-    : kp_q12_(0), ki_q20_(0), kd_q12_(0), i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0),
+    : i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0),
       prev_meas_(0), lim_q12_(0), sat_q12_(-2048), e_cap_p_((int16_t)ERR_CAP), e_cap_i_((int16_t)ERR_CAP),
-      d_cap_((int16_t)ERR_CAP), last_err_(0), out_lim_(0), out_(0), primed_(false) {}
+      d_cap_((int16_t)ERR_CAP), last_err_(0), out_lim_(0), out_(0), primed_(false) {
+    kp_.set(0);
+    ki_.set(0);
+    kd_.set(0);
+}
 
 void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     const float pwm_per_deg = (float)cfg::PWM_MAX / leg.counts_per_deg;  // duty 1.0 = PWM_MAX
     const float tick_s = (float)cfg::INNER_PERIOD_US * 1e-6f;
-    int32_t old_p = kp_q12_ * clamp32(last_err_, -e_cap_p_, e_cap_p_);
+    int32_t old_p = kp_q12() * clamp32(last_err_, -e_cap_p_, e_cap_p_);
 
-    kp_q12_ = native(g.kp * pwm_per_deg * 4096.0f);
-    ki_q20_ = native(g.ki * pwm_per_deg * tick_s * 1048576.0f);
-    kd_q12_ = native(g.kd * pwm_per_deg / tick_s * 4096.0f);
-    e_cap_p_ = cap_for(kp_q12_, TERM_CAP_Q12);
-    d_cap_ = cap_for(kd_q12_, TERM_CAP_Q12);
+    kp_.set(native(g.kp * pwm_per_deg * 4096.0f));
+    ki_.set(native(g.ki * pwm_per_deg * tick_s * 1048576.0f));
+    kd_.set(native(g.kd * pwm_per_deg / tick_s * 4096.0f));
+    e_cap_p_ = cap_for(kp_q12(), TERM_CAP_Q12);
+    d_cap_ = cap_for(kd_q12(), TERM_CAP_Q12);
 
     float lim = g.output_limit * (float)cfg::PWM_MAX;
     int32_t ol = lim > 0 ? round_to_i32(lim) : 0;
@@ -66,7 +74,7 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     sat_q12_ = lim_q12_ - 2048;
     float il = g.integral_limit * (float)cfg::PWM_MAX * 1048576.0f;
     i_lim_q20_ = il > 0 ? (il > 1.0e9f ? 1000000000L : round_to_i32(il)) : 0;  // headroom for i + step
-    e_cap_i_ = cap_for(ki_q20_, i_lim_q20_ > 0 ? i_lim_q20_ : 1);
+    e_cap_i_ = cap_for(ki_q20(), i_lim_q20_ > 0 ? i_lim_q20_ : 1);
 
     min_counts_ = leg.min_counts;
     max_counts_ = leg.max_counts;
@@ -74,7 +82,7 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     if (primed_) {
         // Bumpless: whatever the proportional term gained or lost with the
         // new kp, the integral gives back (as far as its limit allows).
-        int32_t new_p = kp_q12_ * clamp32(last_err_, -e_cap_p_, e_cap_p_);
+        int32_t new_p = kp_q12() * clamp32(last_err_, -e_cap_p_, e_cap_p_);
         int32_t shift = clamp32(old_p - new_p, -TERM_CAP_Q12, TERM_CAP_Q12);
         i_q20_ = clamp32(i_q20_ + shift * 256L, -i_lim_q20_, i_lim_q20_);
     } else {
@@ -92,7 +100,11 @@ void Pid::reset() {
 int32_t Pid::clamp_target(int32_t t) const { return clamp32(t, min_counts_, max_counts_); }
 
 int16_t Pid::update(int32_t target_counts, int32_t measured) {
-    measured = clamp32(measured, -MEAS_CAP, MEAS_CAP);
+    // clamp32(measured, +-MEAS_CAP) with one unsigned range test on the
+    // common (in range) path instead of two signed compares.
+    if ((uint32_t)measured + (uint32_t)MEAS_CAP > 2UL * (uint32_t)MEAS_CAP) {
+        measured = measured < 0 ? -MEAS_CAP : MEAS_CAP;
+    }
     if (!primed_) {
         prev_meas_ = measured;  // no derivative kick on the first tick
         primed_ = true;
@@ -102,22 +114,41 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
     prev_meas_ = measured;
     last_err_ = e;
 
-    int32_t base = mul_gain(kp_q12_, clamp16(e, e_cap_p_)) - mul_gain(kd_q12_, dm);
+    int32_t base = mul_gain(kp_, clamp16(e, e_cap_p_)) - mul_gain(kd_, dm);
 
-    // With no integral step (zero error or gain) i_next would equal i_q20_
-    // (it is always inside its limit), so there is nothing to decide.
-    int32_t di = mul_gain(ki_q20_, clamp16(e, e_cap_i_));
-    if (di != 0) {
-        int32_t i_next = clamp32(i_q20_ + di, -i_lim_q20_, i_lim_q20_);
-        int32_t u_next = base + (i_next >> 8);
-        bool winds_up =
-            (e > 0 && u_next > lim_q12_ && i_next > i_q20_) || (e < 0 && u_next < -lim_q12_ && i_next < i_q20_);
-        if (!winds_up) i_q20_ = i_next;
+    // Integral step with anti-windup. di != 0 has the sign of e (ki > 0),
+    // and i_q20_ always lies inside +-i_lim_q20_, so only the limit on the
+    // side of the step can bind, and "the step winds up" reduces to "the
+    // output with it passes the limit on that side": when the step is
+    // clamped to nothing (i already at its limit) keeping or taking it is
+    // the same. Bit for bit the symmetric formulation (test_pid.cpp's
+    // reference); with no step there is nothing to decide.
+    int32_t di = mul_gain(ki_, clamp16(e, e_cap_i_));
+    int32_t sum;
+    if (di > 0) {
+        int32_t i_next = i_q20_ + di;  // < 2^31: |i| <= 1e9, |di| <= 1e9 + K_CAP
+        if (i_next > i_lim_q20_) i_next = i_lim_q20_;
+        sum = base + (i_next >> 8);
+        if (sum <= lim_q12_) {
+            i_q20_ = i_next;
+        } else {
+            sum = base + (i_q20_ >> 8);
+        }
+    } else if (di < 0) {
+        int32_t i_next = i_q20_ + di;
+        if (i_next < -i_lim_q20_) i_next = -i_lim_q20_;
+        sum = base + (i_next >> 8);
+        if (sum >= -lim_q12_) {
+            i_q20_ = i_next;
+        } else {
+            sum = base + (i_q20_ >> 8);
+        }
+    } else {
+        sum = base + (i_q20_ >> 8);
     }
 
     // out = clamp((sum + 2048) >> 12, +-out_lim), rounding to PWM steps;
     // inside the limits |sum| < 2^23, so the shift can go through int16.
-    int32_t sum = base + (i_q20_ >> 8);
     if (sum >= sat_q12_) {
         out_ = out_lim_;
     } else if (sum < -sat_q12_) {

@@ -22,10 +22,14 @@
 //
 // Cost: update() runs twice per inner tick, so its arithmetic is sized for
 // the 8-bit AVR: the error and the derivative fit int16 (they are capped
-// far inside that), each gain product is one or two 16x16->32 multiplies
-// instead of libgcc's 32x32 one, and saturation is decided before rounding
-// so a saturated leg pays no shift. The results are bit for bit those of
-// the plain int32 formulation (firmware/test/test_pid.cpp checks it).
+// far inside that); each gain is split into 16-bit halves once, in
+// configure(), so a gain product is one 16x16->32 multiply plus, for a gain
+// >= 2^16, an inline 16x16->16 one, instead of libgcc's 32x32; the
+// anti-windup test looks only at the limit on the side of the step; and
+// saturation is decided before rounding so a saturated leg pays no shift.
+// The results are bit for bit those of the plain int32 formulation
+// (firmware/test/test_pid.cpp checks it). It stays out of line: inlined
+// into the inner tick, avr-gcc's register allocation made the tick slower.
 #ifndef W2R_PID_H
 #define W2R_PID_H
 
@@ -52,12 +56,24 @@ public:
     int32_t integral_q20() const { return i_q20_; }
 
     // Native gains, exposed for tests and the parameter readback.
-    int32_t kp_q12() const { return kp_q12_; }
-    int32_t ki_q20() const { return ki_q20_; }
-    int32_t kd_q12() const { return kd_q12_; }
+    int32_t kp_q12() const { return kp_.value(); }
+    int32_t ki_q20() const { return ki_.value(); }
+    int32_t kd_q12() const { return kd_.value(); }
+
+    // A native gain (0..2^24) kept as its 16-bit halves, split once in
+    // configure(): update() multiplies by each half (see mul_gain).
+    struct Gain {
+        uint16_t lo;
+        int16_t hi;  // 0..256
+        int32_t value() const { return (int32_t)hi * 65536L + lo; }
+        void set(int32_t k) {
+            lo = (uint16_t)k;
+            hi = (int16_t)(k >> 16);
+        }
+    };
 
 private:
-    int32_t kp_q12_, ki_q20_, kd_q12_;
+    Gain kp_, ki_, kd_;
     int32_t i_q20_, i_lim_q20_;
     int32_t min_counts_, max_counts_;
     int32_t prev_meas_;
