@@ -40,17 +40,19 @@ public:
     // then reads "at target" when the gait closes it again) must still trip.
     bool check_stall(uint8_t leg, uint32_t now_us, int16_t duty, int16_t limit, int32_t counts) {
         Watch& w = watch_[leg];
+        // A zero limit (a parameter set to 0) is "motor off", never saturation.
+        // Unsaturated ticks (most of them) stop here: motion since the last
+        // reset still shows at the next saturated tick as counts != ref.
+        if (limit <= 0 || (duty < limit && duty > -limit)) {
+            w.on = false;
+            return false;
+        }
         int32_t moved = counts - w.ref_counts;
         if (moved > STALL_JITTER_COUNTS || moved < -STALL_JITTER_COUNTS) {
             w.ref_counts = counts;
             w.stalled_us = 0;
-            w.on = false;
-            return false;
-        }
-        int16_t mag = duty < 0 ? (int16_t)-duty : duty;
-        // A zero limit (a parameter set to 0) is "motor off", never saturation.
-        if (limit <= 0 || mag < limit) {
-            w.on = false;
+            w.on = true;
+            w.last_us = now_us;
             return false;
         }
         if (w.on) w.stalled_us += now_us - w.last_us;
