@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field as dc_field
-from typing import Any, Callable, Optional
+from dataclasses import dataclass
+from typing import Any, Optional
 
 from .yamlsrc import LList, LMap
 

@@ -341,7 +341,7 @@ def _states(p: _Pass, raw_states, uprights, names, counters, legs, signals, mode
     states = []
     for mode, sname, snode, spos in raw_states:
         where = f"gaits.{mode}.states.{sname}"
-        sc = check_map(p.diag, where, snode, STATE_FIELDS)
+        check_map(p.diag, where, snode, STATE_FIELDS)  # unknown keys, types
         targets = []
         tnode = snode.get("targets")
         if isinstance(tnode, LMap):
@@ -509,7 +509,7 @@ def validate(doc, diag: Diagnostics, path: str):
     states = []
     uprights = {}
     counters = []
-    mode_names = tuple(m for m in MODE_IDS)
+    mode_names = MODE_IDS
     if gait:
         raw_states, upr, names, counters = gait
         uprights = {m: v for m, v in upr.items()}
