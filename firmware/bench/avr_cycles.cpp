@@ -12,11 +12,12 @@
 // (w2r_encoder_ports.h on the pin-change interrupts, PB2..PB5 = pins 10..13
 // toggled as outputs, which raise pin-change interrupts as inputs would); the
 // UART data-register-empty handler is the core's. The serial copy is the
-// core's Serial.write into its ring, inside send_telemetry as in main.cpp.
+// core's con.write into its ring, inside send_telemetry as in main.cpp.
 #include <Arduino.h>
 #include <avr/sleep.h>
 
 #include "../src/w2r_encoder_ports.h"
+#include "../src/w2r_usart.h"
 #include "w2r_config.h"
 #include "w2r_controller.h"
 
@@ -82,10 +83,10 @@ public:
     // wait in setup() takes no simulated time.
     void wait_us(uint32_t us) override { fake_us += us; }
     int serial_read() override { return -1; }
-    int serial_room() override { return Serial.availableForWrite(); }
+    int serial_room() override { return w2r::usart::room(); }
     void serial_write(const uint8_t* data, uint8_t len) override {
         sent += len;
-        Serial.write(data, len);  // the core's copy into its TX ring, as main.cpp
+        w2r::usart::write(data, len);  // the driver's copy into its TX ring, as main.cpp
     }
     void set_sample(int16_t ay, int16_t az, int16_t gx) {
         put16(w2r::Lsm6ds3::REG_OUTX_L_G, gx);
@@ -115,8 +116,53 @@ w2r::Controller controller(board);
 
 }  // namespace
 
-// The firmware's encoder handler on the proxy's pin-change interrupts.
+// The firmware's encoder handler on the proxy's pin-change interrupts, and
+// its USART driver's two vectors.
 ISR(PCINT0_vect) { w2r::encports::sample(controller, 1, w2r::encports::proxy_flags(1, PINB)); }
+W2R_USART_ISRS
+
+namespace {
+
+// The benchmark's own text output through the same driver (the core's
+// Serial cannot be linked beside it): it may wait, the firmware never does.
+struct Console {
+    void put(uint8_t c) {
+        while (w2r::usart::room() == 0) {
+        }
+        w2r::usart::write(&c, 1);
+    }
+    void print(char c) { put((uint8_t)c); }
+    void print(const __FlashStringHelper* s) {
+        const char* p = (const char*)s;
+        for (char c = (char)pgm_read_byte(p); c; c = (char)pgm_read_byte(++p)) put((uint8_t)c);
+    }
+    void print(uint32_t v) {
+        char d[10];
+        uint8_t n = 0;
+        do {
+            d[n++] = (char)('0' + v % 10);
+            v /= 10;
+        } while (v);
+        while (n) put((uint8_t)d[--n]);
+    }
+    void print(int v) { print((uint32_t)v); }
+    void print(unsigned int v) { print((uint32_t)v); }
+    void print(long v) { print((uint32_t)v); }
+    template <typename T>
+    void println(T v) {
+        print(v);
+        put('\r');
+        put('\n');
+    }
+    // Until the ring is empty (the interrupt has taken every byte).
+    void flush() {
+        while (w2r::usart::ring.tx_tail != w2r::usart::ring.tx_head) {
+        }
+    }
+};
+Console con;
+
+}  // namespace
 
 namespace {
 
@@ -146,16 +192,16 @@ inline uint32_t t_stop() {
 }
 
 void report(const __FlashStringHelper* name, const Stat& s) {
-    Serial.print(F("W2R "));
-    Serial.print(name);
-    Serial.print(' ');
-    Serial.print(s.n);
-    Serial.print(' ');
-    Serial.print(s.lo);
-    Serial.print(' ');
-    Serial.print(s.n ? s.sum / s.n : 0);
-    Serial.print(' ');
-    Serial.println(s.hi);
+    con.print(F("W2R "));
+    con.print(name);
+    con.print(' ');
+    con.print(s.n);
+    con.print(' ');
+    con.print(s.lo);
+    con.print(' ');
+    con.print(s.n ? s.sum / s.n : 0);
+    con.print(' ');
+    con.println(s.hi);
 }
 
 uint32_t poll_bytes = 0;
@@ -186,7 +232,7 @@ __attribute__((noinline)) void measure_steps(uint32_t bias) {
             }
             controller.handle_command(w2r::proto::MSG_SET_MODE, 1, &m, 1);
             controller.pump_tx();
-            Serial.flush();
+            con.flush();
         }
         if (i < WALK) {
             int16_t ay = (int16_t)(-4000 + 70 * i);
@@ -218,7 +264,7 @@ __attribute__((noinline)) void measure_steps(uint32_t bias) {
         inner.add(t_stop() - bias);
 
         controller.pump_tx();  // events go first
-        Serial.flush();        // an empty ring: the copy, not a wait, is timed
+        con.flush();        // an empty ring: the copy, not a wait, is timed
         t_start();
         controller.send_telemetry();
         uint32_t frame_cycles = t_stop() - bias;
@@ -248,7 +294,7 @@ __attribute__((noinline)) void measure_steps(uint32_t bias) {
             controller.encoder_edge(leg, GA[gray[leg]], GB[gray[leg]]);
         }
         while (!controller.tx_idle()) controller.pump_tx();
-        Serial.flush();
+        con.flush();
         uint32_t longest = 0;
         for (int pass = 0; pass < 6; ++pass) {
             if (pass == 2) {
@@ -263,14 +309,14 @@ __attribute__((noinline)) void measure_steps(uint32_t bias) {
         }
         worst.add(longest);
     }
-    Serial.flush();
-    Serial.flush();
+    con.flush();
+    con.flush();
     report(F("outer_step"), outer);
     report(F("imu_read"), poll);
     report(F("inner_step"), inner);
     report(F("telemetry"), telem);
     report(F("worst_pass"), worst);
-    Serial.flush();
+    con.flush();
 }
 
 __attribute__((noinline)) void measure_idle(uint32_t bias) {
@@ -289,7 +335,7 @@ __attribute__((noinline)) void measure_idle(uint32_t bias) {
     }
 
     report(F("loop_pass"), idle);
-    Serial.flush();
+    con.flush();
 }
 
 // The serial copy, the two interrupts and the inner step's parts; reports
@@ -302,12 +348,12 @@ __attribute__((noinline)) void measure_parts(uint32_t bias) {
         uint8_t frame[63];
         for (uint8_t i = 0; i < sizeof frame; ++i) frame[i] = i;
         for (int i = 0; i < 10; ++i) {
-            Serial.flush();
+            con.flush();
             t_start();
-            Serial.write(frame, sizeof frame);
+            w2r::usart::write(frame, sizeof frame);
             copy.add(t_stop() - bias);
         }
-        Serial.flush();
+        con.flush();
     }
     // Encoder interrupts: stolen cycles while both legs step through their
     // Gray code (one line toggles per edge), interrupts on vs off.
@@ -369,9 +415,9 @@ __attribute__((noinline)) void measure_parts(uint32_t bias) {
             uint32_t base = 0, busy = 0;
             int drained = 0;
             for (int load = 0; load < 2; ++load) {
-                Serial.flush();
-                if (load) Serial.write(frame, sizeof frame);
-                int room0 = Serial.availableForWrite();
+                con.flush();
+                if (load) w2r::usart::write(frame, sizeof frame);
+                int room0 = w2r::usart::room();
                 noInterrupts();
                 TIFR1 = _BV(TOV1);
                 TCNT1 = 0;
@@ -384,14 +430,14 @@ __attribute__((noinline)) void measure_parts(uint32_t bias) {
                 interrupts();
                 if (load) {
                     busy = c;
-                    drained = Serial.availableForWrite() - room0;
+                    drained = w2r::usart::room() - room0;
                 } else {
                     base = c;
                 }
             }
             if (drained > 0) txb.add((busy - base) / (uint32_t)drained);
         }
-        Serial.flush();
+        con.flush();
     }
     // The inner step's parts, for the record.
     Stat pid = {0, 0, 0, 0}, motor = {0, 0, 0, 0};
@@ -412,13 +458,13 @@ __attribute__((noinline)) void measure_parts(uint32_t bias) {
     report(F("encoder_isr"), isr);
     report(F("serial_copy_frame"), copy);
     report(F("tx_isr_byte"), txb);
-    Serial.flush();
+    con.flush();
 }
 
 }  // namespace
 
 void setup() {
-    Serial.begin(115200);
+    w2r::usart::begin(115200);
     TCCR1A = 0;  // TIMER1: normal mode, clk/1 (its PWM pins are not used here)
     TCCR1B = _BV(CS10);
     // Empty-loop overhead of the timing itself.
@@ -449,27 +495,27 @@ void setup() {
         controller.outer_step(board.fake_us, still);
         controller.inner_step(board.fake_us);
     }
-    Serial.flush();
+    con.flush();
 
     // Each phase in its own function: their locals are not on the stack
     // together (the 328P's 2 KB hold the whole controller and little else).
     measure_steps(bias);
     measure_idle(bias);
     measure_parts(bias);
-    Serial.print(F("W2R rates "));
-    Serial.print(w2r::cfg::INNER_HZ);
-    Serial.print(' ');
-    Serial.print(w2r::cfg::OUTER_HZ);
-    Serial.print(' ');
-    Serial.println(w2r::cfg::TELEMETRY_HZ);
-    Serial.print(F("W2R spi_bytes_per_sample "));
-    Serial.println(poll_bytes);
-    Serial.print(F("W2R frame_bytes "));
-    Serial.println(w2r::proto::HEADER_BYTES + w2r::proto::TELEMETRY_SIZE + w2r::proto::CRC_BYTES);
-    Serial.print(F("W2R fault "));
-    Serial.println(controller.fault());
-    Serial.println(F("W2R end"));
-    Serial.flush();
+    con.print(F("W2R rates "));
+    con.print(w2r::cfg::INNER_HZ);
+    con.print(' ');
+    con.print(w2r::cfg::OUTER_HZ);
+    con.print(' ');
+    con.println(w2r::cfg::TELEMETRY_HZ);
+    con.print(F("W2R spi_bytes_per_sample "));
+    con.println(poll_bytes);
+    con.print(F("W2R frame_bytes "));
+    con.println(w2r::proto::HEADER_BYTES + w2r::proto::TELEMETRY_SIZE + w2r::proto::CRC_BYTES);
+    con.print(F("W2R fault "));
+    con.println(controller.fault());
+    con.println(F("W2R end"));
+    con.flush();
     noInterrupts();
     sleep_enable();
     sleep_cpu();

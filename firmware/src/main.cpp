@@ -1,6 +1,7 @@
 // walk2roll firmware: board wiring only. Everything the robot does lives in
 // the portable core (firmware/lib/w2r_core); this file maps w2r::Board onto
-// the Arduino API and owns the interrupt handlers (encoder ports).
+// the Arduino API and owns the interrupt handlers (encoder ports, the
+// serial link's USART).
 //
 // The same file builds for the robot (UNO WiFi Rev2, megaAVR core), for the
 // HIL (its Arduino shim) and for the ATmega328P proxy build (firmware/avr).
@@ -18,6 +19,7 @@
 #include "w2r_config.h"
 #include "w2r_controller.h"
 #include "w2r_encoder_ports.h"
+#include "w2r_usart.h"
 
 // Defined by the HIL only (hil/native/hil_clock.cpp: the virtual clock skips
 // the loop() passes that would find nothing to do); on the robot it stays
@@ -103,9 +105,10 @@ public:
     // IMU_INT_PIN: the LSM6DS3's INT1 (data-ready), polled every loop() pass.
     bool pin_read(uint8_t pin) override { return digitalRead(pin) == HIGH; }
     void pwm_write(uint8_t pin, uint8_t duty) override { analogWrite(pin, duty); }
-    int serial_read() override { return Serial.available() > 0 ? Serial.read() : -1; }
-    int serial_room() override { return Serial.availableForWrite(); }
-    void serial_write(const uint8_t* data, uint8_t len) override { Serial.write(data, len); }
+    // The project's USART driver (w2r_usart.h), not the core's Serial.
+    int serial_read() override { return w2r::usart::read(); }
+    int serial_room() override { return w2r::usart::room(); }
+    void serial_write(const uint8_t* data, uint8_t len) override { w2r::usart::write(data, len); }
     void idle_until(uint32_t deadline_us) override {
         if (w2r_idle_until) w2r_idle_until(deadline_us);
     }
@@ -147,7 +150,7 @@ void setup() {
     pinMode(IMU_INT_PIN, INPUT);
     SPI.begin();
     imu_spi_setup();
-    Serial.begin(BAUD);
+    w2r::usart::begin(BAUD);
 
     w2r::encports::init(controller);
     w2r::encports::enable();  // the port handlers below, not attachInterrupt
@@ -155,6 +158,8 @@ void setup() {
 }
 
 void loop() { controller.loop(); }
+
+W2R_USART_ISRS
 
 // Encoder edges (w2r_encoder_ports.h): one handler per port carrying an
 // encoder line; it clears the flags it saw (write 1s) and samples both legs.

@@ -3,6 +3,7 @@
 // port pin-change interrupts with their flags and VPORT input levels.
 #include "avr/interrupt.h"
 #include "avr/wdt.h"
+#include "hil_usart.h"
 #include "hil_world.h"
 
 SPI_t w2r_hil_spi0;
@@ -44,6 +45,7 @@ void avr_registers_reset() {
     memset(&w2r_hil_wdt, 0, sizeof w2r_hil_wdt);
     memset(w2r_hil_port, 0, sizeof w2r_hil_port);
     memset(w2r_hil_vport, 0, sizeof w2r_hil_vport);
+    usart_reset();
     // RSTFR is not cleared by a reset: it tells the firmware which one it was.
     for (int i = 0; i < HIL_PINS; ++i) {
         const int port = W.port_of[i];

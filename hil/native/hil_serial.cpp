@@ -1,7 +1,12 @@
-// USART3 to the USB bridge: bytes cross the wire at the baud rate between a
-// 63-byte TX ring and the host, and from the host into a 63-byte RX ring.
+// USART3 to the USB bridge: bytes cross the wire at the baud rate. Two
+// firmwares drive it: the walk2roll firmware through its own driver on the
+// USART3 registers (hil_usart.cpp: W.tx_ring / W.rx_ring are then the
+// USART's two-byte hardware buffers, the 63-byte rings live in the
+// firmware's RAM), and the self-test sketch through the HardwareSerial shim
+// below (W.tx_ring / W.rx_ring are then the core's 63-byte rings).
 #include <stdio.h>
 
+#include "hil_usart.h"
 #include "hil_world.h"
 
 HardwareSerial Serial;
@@ -21,6 +26,9 @@ void link_schedule() {
         const uint64_t r = byte_due(W.rx_t, W.rx_credit, baud);
         if (r < due) due = r;
     }
+    // A USART interrupt that found the virtual interrupts masked: the next
+    // update takes it.
+    if (usart_pending()) due = W.now;
     W.link_due = due;
 }
 
@@ -33,6 +41,10 @@ void serial_sync() {
             W.tx_wire.push(W.tx_ring.pop());
             W.tx_credit -= BYTE_CREDIT;
             ++W.ser.tx_bytes;
+            // The buffered byte moved into the shift register: the DRE
+            // interrupt refills the buffer as the byte leaves (its time is
+            // this byte's end; the handler does not read the clock).
+            if (usart_tx_on()) usart_dispatch();
         }
     }
     if (W.tx_ring.empty()) W.tx_credit = 0;  // idle line: the next byte starts afresh
@@ -43,7 +55,10 @@ void serial_sync() {
             const uint8_t b = W.rx_wire.pop();
             W.rx_credit -= BYTE_CREDIT;
             ++W.ser.rx_bytes;
-            if (W.begun && W.rx_ring.size() < W.cfg.rx_ring) {
+            if (usart_rx_on()) {
+                if (!usart_receive(b)) ++W.ser.rx_overruns;  // the receive FIFO was full
+                usart_dispatch();
+            } else if (W.begun && W.rx_ring.size() < W.cfg.rx_ring) {
                 W.rx_ring.push(b);
             } else {
                 ++W.ser.rx_overruns;  // ring full, or the USART is not enabled
@@ -52,6 +67,7 @@ void serial_sync() {
     }
     if (W.rx_wire.empty()) W.rx_credit = 0;
     W.rx_t = W.now;
+    usart_dispatch();  // any left standing while the interrupts were masked
     link_schedule();
 }
 
@@ -61,6 +77,11 @@ using namespace w2rhil;
 
 void HardwareSerial::begin(unsigned long baud) {
     shim_call();
+    if (usart_tx_on() || usart_rx_on()) {
+        fail("Serial.begin() on a USART3 the firmware drives through its registers: on the chip the core's "
+             "vectors and the firmware's would be defined twice");
+        return;
+    }
     serial_sync();  // bytes in flight so far went at the old rate
     W.begun = true;
     W.baud = static_cast<uint32_t>(baud);

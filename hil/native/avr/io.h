@@ -10,6 +10,10 @@
 //   RSTCTRL   hil_avr.cpp    RSTFR holds the cause of the last reset
 //   PORTx / VPORTx           pin-change flags and input levels of the ports
 //                            that carry pins with a port ISR (hil_avr.cpp)
+//   USART3                   the serial link (hil_usart.cpp): CTRLA / CTRLB
+//                            writes, TXDATAL writes and RXDATAL reads reach
+//                            the model, which raises the DRE / RXC vectors
+//   PORTMUX, SIGROW          plain memory (route; oscillator error 0)
 #ifndef W2R_HIL_AVR_IO_H
 #define W2R_HIL_AVR_IO_H
 
@@ -32,6 +36,65 @@ struct W2rHilFlags {
 typedef struct {
     volatile uint8_t CTRLA, CTRLB, INTCTRL, INTFLAGS, DATA;
 } SPI_t;
+
+// USART registers whose access is an event for the model (hil_usart.cpp):
+// a write to CTRLA may unmask a pending interrupt (the chip takes it after
+// the instruction), a write to CTRLB enables the transmitter / receiver at
+// the rate BAUD sets, TXDATAL hands the transmitter a byte, and reading
+// RXDATAL takes the oldest received byte out of the two-level FIFO.
+void w2r_hil_usart_ctrl_written(int reg);
+void w2r_hil_usart_tx(uint8_t b);
+uint8_t w2r_hil_usart_rx(void);
+uint8_t w2r_hil_usart_status(void);
+template <int REG>
+struct W2rHilUsartCtrl {
+    uint8_t v;
+    operator uint8_t() const { return v; }
+    W2rHilUsartCtrl& operator=(uint8_t w) {
+        v = w;
+        w2r_hil_usart_ctrl_written(REG);
+        return *this;
+    }
+};
+struct W2rHilUsartTx {
+    operator uint8_t() const { return 0; }  // write-only on the chip
+    W2rHilUsartTx& operator=(uint8_t b) {
+        w2r_hil_usart_tx(b);
+        return *this;
+    }
+};
+struct W2rHilUsartRx {
+    operator uint8_t() const { return w2r_hil_usart_rx(); }
+};
+struct W2rHilUsartStatus {
+    uint8_t written;  // write-1-to-clear requests (TXCIF...): not modelled
+    operator uint8_t() const { return w2r_hil_usart_status(); }
+    W2rHilUsartStatus& operator=(uint8_t w) {
+        written = w;
+        return *this;
+    }
+};
+
+typedef struct {
+    W2rHilUsartRx RXDATAL;
+    volatile uint8_t RXDATAH;
+    W2rHilUsartTx TXDATAL;
+    volatile uint8_t TXDATAH;
+    W2rHilUsartStatus STATUS;
+    W2rHilUsartCtrl<0> CTRLA;
+    W2rHilUsartCtrl<1> CTRLB;
+    volatile uint8_t CTRLC;
+    volatile uint16_t BAUD;
+} USART_t;
+
+typedef struct {
+    volatile uint8_t EVSYSROUTEA, CCLROUTEA, USARTROUTEA, TWISPIROUTEA, TCAROUTEA, TCBROUTEA;
+} PORTMUX_t;
+
+typedef struct {
+    volatile uint8_t DEVICEID0, DEVICEID1, DEVICEID2, SERNUM[10];
+    volatile uint8_t TEMPSENSE0, TEMPSENSE1, OSC16ERR3V, OSC16ERR5V, OSC20ERR3V, OSC20ERR5V;
+} SIGROW_t;
 
 typedef struct {
     volatile uint8_t CTRLA, STATUS;
@@ -62,6 +125,9 @@ extern WDT_t w2r_hil_wdt;
 extern RSTCTRL_t w2r_hil_rstctrl;
 extern PORT_t w2r_hil_port[W2R_HIL_PORTS];
 extern VPORT_t w2r_hil_vport[W2R_HIL_PORTS];
+extern USART_t w2r_hil_usart3;
+extern PORTMUX_t w2r_hil_portmux;
+extern SIGROW_t w2r_hil_sigrow;
 
 #define SPI0 (w2r_hil_spi0)
 #define WDT (w2r_hil_wdt)
@@ -78,6 +144,40 @@ extern VPORT_t w2r_hil_vport[W2R_HIL_PORTS];
 #define VPORTD (w2r_hil_vport[3])
 #define VPORTE (w2r_hil_vport[4])
 #define VPORTF (w2r_hil_vport[5])
+#define USART3 (w2r_hil_usart3)
+#define PORTMUX (w2r_hil_portmux)
+#define SIGROW (w2r_hil_sigrow)
+
+#define PIN0_bm 0x01
+#define PIN1_bm 0x02
+#define PIN2_bm 0x04
+#define PIN3_bm 0x08
+#define PIN4_bm 0x10
+#define PIN5_bm 0x20
+#define PIN6_bm 0x40
+#define PIN7_bm 0x80
+
+// USARTn.CTRLA / CTRLB / CTRLC / STATUS
+#define USART_RXCIE_bm 0x80
+#define USART_TXCIE_bm 0x40
+#define USART_DREIE_bm 0x20
+#define USART_RXEN_bm 0x80
+#define USART_TXEN_bm 0x40
+#define USART_RXMODE_gm 0x06
+#define USART_RXMODE_NORMAL_gc (0x00 << 1)
+#define USART_RXMODE_CLK2X_gc (0x01 << 1)
+#define USART_CMODE_ASYNCHRONOUS_gc (0x00 << 6)
+#define USART_PMODE_DISABLED_gc (0x00 << 4)
+#define USART_SBMODE_1BIT_gc (0x00 << 3)
+#define USART_CHSIZE_8BIT_gc 0x03
+#define USART_RXCIF_bm 0x80
+#define USART_TXCIF_bm 0x40
+#define USART_DREIF_bm 0x20
+
+// PORTMUX.USARTROUTEA: USART3 on bits 7:6
+#define PORTMUX_USART3_gm 0xC0
+#define PORTMUX_USART3_DEFAULT_gc (0x00 << 6)
+#define PORTMUX_USART3_ALT1_gc (0x01 << 6)
 
 // SPI0.CTRLA / CTRLB
 #define SPI_DORD_bm 0x40
@@ -137,5 +237,8 @@ extern VPORT_t w2r_hil_vport[W2R_HIL_PORTS];
 #define PORTD_PORT_vect w2r_hil_portd_vect
 #define PORTE_PORT_vect w2r_hil_porte_vect
 #define PORTF_PORT_vect w2r_hil_portf_vect
+// USART3's data-register-empty and receive-complete vectors (hil_usart.cpp).
+#define USART3_DRE_vect w2r_hil_usart3_dre_vect
+#define USART3_RXC_vect w2r_hil_usart3_rxc_vect
 
 #endif

@@ -1,0 +1,165 @@
+// The serial link's own USART driver (main.cpp and the cycle benchmark share
+// it): a 64-byte transmit ring drained by the data-register-empty interrupt
+// and a 64-byte receive ring filled by the receive-complete interrupt, behind
+// the Board hooks serial_read / serial_room / serial_write.
+//
+// Why not the core's HardwareSerial: its write() goes through a virtual call
+// per byte, modulo arithmetic on the ring indices and the "elevate the DRE
+// interrupt" checks, about 108 cycles a byte to copy a frame in, and its
+// transmit interrupt about 122 cycles a byte (bench/bench_avr_cycles.py
+// measured both: 6791 cycles to copy one 63-byte telemetry frame, 100 frames
+// and 6300 interrupts a second). Here a byte costs a store and a masked
+// increment to copy in, and the interrupt moves one byte. It never waits: the
+// controller checks serial_room() before it writes. The core's Serial must
+// not be linked beside it (its vectors are these ones): the link fails with a
+// duplicate vector if anything references Serial.
+//
+//   megaAVR (the robot, and the HIL, whose shim models these registers):
+//     the UNO WiFi Rev2's Serial is USART3 on its alternative pins, PB4 TX
+//     and PB5 RX, to the mEDBG USB bridge (ArduinoCore-megaavr
+//     variants/uno2018/pins_arduino.h: HWSERIAL0 = &USART3,
+//     HWSERIAL0_MUX = PORTMUX_USART3_ALT1_gc, pins 27 / 26). BAUD as that
+//     core's UartClass::begin (cores/arduino/UART.cpp) computes it: normal
+//     speed, BAUD = 64 F_CPU / (16 baud) rounded, corrected by the factory
+//     oscillator error SIGROW.OSC16ERR5V (ATmega4809 datasheet DS40002173,
+//     USART "Baud Rate Generator" and SIGROW).
+//   ATmega328P proxy (firmware/avr; the cycle benchmark): USART0 with U2X as
+//     the classic core sets it, the same ring code and interrupt bodies.
+//
+// The rings are this driver's only state shared with the interrupts: one
+// index each side is written by the interrupt, the other by loop() code,
+// every index one byte (read and written atomically on the AVR), and a byte
+// is in the ring before its head index moves.
+#ifndef W2R_USART_H
+#define W2R_USART_H
+
+#include <Arduino.h>
+#include <avr/interrupt.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+namespace w2r {
+namespace usart {
+
+// A power of two, so the index wrap is a mask; one slot tells full from
+// empty, so 63 bytes are usable: what the megaAVR core's ring holds, and what
+// codegen sizes frames against (codegen/protocol.py TX_RING_BYTES).
+const uint8_t RING = 64;
+const uint8_t MASK = RING - 1;
+
+struct Rings {
+    uint8_t tx[RING];
+    uint8_t rx[RING];
+    volatile uint8_t tx_head;  // loop() writes
+    volatile uint8_t tx_tail;  // the DRE interrupt writes
+    volatile uint8_t rx_head;  // the RXC interrupt writes
+    volatile uint8_t rx_tail;  // loop() writes
+};
+// One translation unit (main.cpp or the benchmark) includes this header.
+static Rings ring;
+
+#ifdef ARDUINO_ARCH_MEGAAVR
+#define W2R_USART_DATA_OUT USART3.TXDATAL
+#define W2R_USART_DATA_IN USART3.RXDATAL
+#define W2R_USART_IRQ_REG USART3.CTRLA
+#define W2R_USART_DRE_bm USART_DREIE_bm
+#define W2R_USART_DRE_VECT USART3_DRE_vect
+#define W2R_USART_RXC_VECT USART3_RXC_vect
+#else
+#define W2R_USART_DATA_OUT UDR0
+#define W2R_USART_DATA_IN UDR0
+#define W2R_USART_IRQ_REG UCSR0B
+#define W2R_USART_DRE_bm _BV(UDRIE0)
+#define W2R_USART_DRE_VECT USART_UDRE_vect
+#define W2R_USART_RXC_VECT USART_RX_vect
+#endif
+
+// Start the USART at baud (8N1), rings empty; from setup(), with interrupts
+// on (they are on again on return). Also after a watchdog reset in
+// the HIL, where static initialisation does not run again.
+inline void begin(uint32_t baud) {
+    noInterrupts();
+    ring.tx_head = ring.tx_tail = ring.rx_head = ring.rx_tail = 0;
+#ifdef ARDUINO_ARCH_MEGAAVR
+    PORTMUX.USARTROUTEA = (uint8_t)((PORTMUX.USARTROUTEA & ~PORTMUX_USART3_gm) | PORTMUX_USART3_ALT1_gc);
+    int32_t setting = (int32_t)(((8UL * F_CPU) / baud + 1UL) / 2UL);
+    int8_t err = (int8_t)SIGROW.OSC16ERR5V;
+    setting = setting * (1024 + err) / (1024 - abs(err));
+    USART3.BAUD = (uint16_t)setting;
+    USART3.CTRLC = USART_CMODE_ASYNCHRONOUS_gc | USART_PMODE_DISABLED_gc | USART_SBMODE_1BIT_gc | USART_CHSIZE_8BIT_gc;
+    // TX idles high before the pin becomes the USART's output; RX pulled up.
+    PORTB.OUTSET = PIN4_bm;
+    PORTB.DIRSET = PIN4_bm;
+    PORTB.PIN5CTRL = PORT_PULLUPEN_bm;
+    USART3.CTRLB = USART_RXEN_bm | USART_TXEN_bm | USART_RXMODE_NORMAL_gc;
+    USART3.CTRLA = USART_RXCIE_bm;
+#else
+    UCSR0A = _BV(U2X0);
+    UBRR0 = (uint16_t)((F_CPU / 4UL / baud - 1UL) / 2UL);
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+    UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+#endif
+    interrupts();
+}
+
+// Free bytes in the transmit ring.
+inline uint8_t room() { return (uint8_t)((ring.tx_tail - ring.tx_head - 1) & MASK); }
+
+// Copy len bytes into the transmit ring and let the interrupt send them.
+// The caller checked room(); bytes beyond it are not written (never a wait).
+inline void write(const uint8_t* data, uint8_t len) {
+    uint8_t free = room();
+    if (len > free) len = free;
+    if (len == 0) return;
+    uint8_t h = ring.tx_head;
+    for (uint8_t i = 0; i < len; ++i) {
+        ring.tx[h] = data[i];
+        h = (uint8_t)((h + 1) & MASK);
+    }
+    ring.tx_head = h;
+    // Read-modify-write from loop(): the DRE interrupt may clear DREIE in
+    // between (ring drained), and this sets it again; the interrupt then
+    // finds the ring empty and clears it once more.
+    W2R_USART_IRQ_REG = (uint8_t)(W2R_USART_IRQ_REG | W2R_USART_DRE_bm);
+}
+
+// The next received byte, -1 when none.
+inline int read() {
+    uint8_t t = ring.rx_tail;
+    if (t == ring.rx_head) return -1;
+    uint8_t c = ring.rx[t];
+    ring.rx_tail = (uint8_t)((t + 1) & MASK);
+    return c;
+}
+
+// Interrupt bodies (the vectors are defined by the includer, W2R_USART_ISRS).
+inline void on_data_register_empty() {
+    uint8_t t = ring.tx_tail;
+    if (t == ring.tx_head) {  // drained: stop asking
+        W2R_USART_IRQ_REG = (uint8_t)(W2R_USART_IRQ_REG & ~W2R_USART_DRE_bm);
+        return;
+    }
+    W2R_USART_DATA_OUT = ring.tx[t];
+    t = (uint8_t)((t + 1) & MASK);
+    ring.tx_tail = t;
+    if (t == ring.tx_head) W2R_USART_IRQ_REG = (uint8_t)(W2R_USART_IRQ_REG & ~W2R_USART_DRE_bm);
+}
+
+inline void on_receive_complete() {
+    uint8_t c = W2R_USART_DATA_IN;  // reading it clears the flag
+    uint8_t h = ring.rx_head;
+    uint8_t n = (uint8_t)((h + 1) & MASK);
+    if (n == ring.rx_tail) return;  // full: the byte is lost (the frame's CRC tells)
+    ring.rx[h] = c;
+    ring.rx_head = n;
+}
+
+}  // namespace usart
+}  // namespace w2r
+
+// The two vectors, once per program.
+#define W2R_USART_ISRS                                                  \
+    ISR(W2R_USART_DRE_VECT) { w2r::usart::on_data_register_empty(); }   \
+    ISR(W2R_USART_RXC_VECT) { w2r::usart::on_receive_complete(); }
+
+#endif
