@@ -50,7 +50,15 @@ public:
     // edges only, so A is high by definition there: B alone gives the sense.
     __attribute__((always_inline)) void a_edge(bool a, bool b) {
         if (decoding_ == 1) a = true;
-        count_ = count_ + (a != b ? 1 : -1);
+        // An increment or a decrement of the loaded count, not the sum
+        // with a 32-bit +-1: four fewer registers for the handler to save.
+        int32_t c = count_;
+        if (a != b) {
+            ++c;
+        } else {
+            --c;
+        }
+        count_ = c;
     }
 
     // Loop context.
