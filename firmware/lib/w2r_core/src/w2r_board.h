@@ -71,11 +71,13 @@ protected:
     ~Board() {}
 };
 
-// Interrupts off for the scope of one atomic read.
+// Interrupts off for the scope of one atomic read. Always inline: -Os kept
+// the constructor and destructor out of line, a call and a return around
+// each virtual call, in the inner tick's read of the encoder counts.
 class CriticalSection {
 public:
-    explicit CriticalSection(Board& b) : b_(b) { b_.irq_disable(); }
-    ~CriticalSection() { b_.irq_enable(); }
+    __attribute__((always_inline)) explicit CriticalSection(Board& b) : b_(b) { b_.irq_disable(); }
+    __attribute__((always_inline)) ~CriticalSection() { b_.irq_enable(); }
 
 private:
     CriticalSection(const CriticalSection&);

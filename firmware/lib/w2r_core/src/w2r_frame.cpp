@@ -2,26 +2,45 @@
 
 #include <string.h>
 
+// Tables in program memory on the AVR (its flash is not in the data address
+// space); plain constants elsewhere (the HIL, the native unit tests).
+#ifdef __AVR__
+#include <avr/pgmspace.h>
+#define W2R_FLASH PROGMEM
+static inline uint16_t w2r_flash_word(const uint16_t* p) { return pgm_read_word(p); }
+#else
+#define W2R_FLASH
+static inline uint16_t w2r_flash_word(const uint16_t* p) { return *p; }
+#endif
+
 namespace w2r {
 
-// Poly 0x1021 a byte at a time without a table: x^16 + x^12 + x^5 + 1
-// folds into three shifted copies of the top nibble-mixed byte, so
-//   x = (crc >> 8) ^ byte;  x ^= x >> 4;
-//   crc = (crc << 8) ^ (x << 12) ^ (x << 5) ^ x
-// Eight times fewer steps than the bit loop, and no 512-byte table in the
-// 328P's RAM. Written on the two bytes of the CRC separately, because AVR
-// is an 8-bit machine: (x << 12) and (x << 5) only touch the high byte
-// through x << 4 and x >> 3, and the low byte through x << 5, all single-
-// byte shifts; a 16-bit shift by 5 or 12 would cost several times that.
-// The step is written once, inside the loop, so -Os keeps it inline there
-// (a call per byte would double its cost).
+// Poly 0x1021 (CRC-16/CCITT-FALSE with the default 0xFFFF), a byte at a
+// time from a 256-entry table: the entry for the top byte xor the data
+// byte is what eight bit steps would fold into the register. The table is
+// computed by the compiler (constexpr) and lives in flash on the AVR (512 B
+// of the 328P proxy's 32 KB, none of its 2 KB RAM): two program-memory
+// loads a byte, about half the cycles of the nibble-folding formula it
+// replaces, for every telemetry frame (100 a second) and every frame
+// received.
+namespace {
+constexpr uint16_t crc_bits(uint16_t c, int k) {
+    return k == 0 ? c : crc_bits((uint16_t)((c & 0x8000u) ? ((c << 1) ^ 0x1021u) : (c << 1)), k - 1);
+}
+constexpr uint16_t crc_entry(int i) { return crc_bits((uint16_t)(i << 8), 8); }
+#define W2R_CRC4(i) crc_entry(i), crc_entry(i + 1), crc_entry(i + 2), crc_entry(i + 3)
+#define W2R_CRC16(i) W2R_CRC4(i), W2R_CRC4(i + 4), W2R_CRC4(i + 8), W2R_CRC4(i + 12)
+#define W2R_CRC64(i) W2R_CRC16(i), W2R_CRC16(i + 16), W2R_CRC16(i + 32), W2R_CRC16(i + 48)
+const uint16_t CRC_TABLE[256] W2R_FLASH = {W2R_CRC64(0), W2R_CRC64(64), W2R_CRC64(128), W2R_CRC64(192)};
+#undef W2R_CRC64
+#undef W2R_CRC16
+#undef W2R_CRC4
+}  // namespace
+
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc) {
     for (uint8_t i = 0; i < len; ++i) {
-        uint8_t x = (uint8_t)((uint8_t)(crc >> 8) ^ data[i]);
-        x ^= (uint8_t)(x >> 4);
-        uint8_t hi = (uint8_t)((uint8_t)crc ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));
-        uint8_t lo = (uint8_t)((uint8_t)(x << 5) ^ x);
-        crc = (uint16_t)(((uint16_t)hi << 8) | lo);
+        const uint8_t idx = (uint8_t)((uint8_t)(crc >> 8) ^ data[i]);
+        crc = (uint16_t)((uint16_t)((uint8_t)crc) << 8) ^ w2r_flash_word(&CRC_TABLE[idx]);
     }
     return crc;
 }

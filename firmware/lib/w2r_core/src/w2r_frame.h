@@ -71,17 +71,19 @@ private:
 //
 // Telemetry is streamed: its payload is encoded in place (stream_payload()),
 // stream() frames it and hands the ring its first STREAM_CHUNK bytes, and
-// each pump() the next chunk, so no loop() pass pays for the core's copy of
-// a whole frame (Serial.write is a call and a ring update per byte, ~90
-// cycles on the AVR: a 63-byte frame in one pass was most of a 1 ms tick
-// beside the inner step). The whole frame's room is checked before the
+// each pump() the next chunk. With the core's Serial.write (a call and a ring
+// update per byte, ~108 cycles on the AVR) a whole 63-byte frame in one pass
+// was most of a 1 ms tick beside the inner step, so it went 16 bytes a pass;
+// the firmware's own USART driver (firmware/src/w2r_usart.h) copies a frame
+// in ~1100 cycles, so the chunk is now the whole frame and the pumps that
+// followed each frame are gone. The whole frame's room is checked before the
 // first chunk and only this link writes to the ring, so the rest always
 // fits and the frame stays contiguous; other frames wait for its end.
 class TxLink {
 public:
     static const uint8_t QUEUE_LEN = 6;
     static const uint8_t QUEUED_PAYLOAD = 16;  // identify (the largest small frame) fits
-    static const uint8_t STREAM_CHUNK = 16;
+    static const uint8_t STREAM_CHUNK = proto::MAX_FRAME;
 
     TxLink() : seq_(0), dropped_(0), head_(0), count_(0), stream_len_(0), stream_pos_(0) {}
 
