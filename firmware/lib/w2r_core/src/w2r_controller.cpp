@@ -56,9 +56,18 @@ void Controller::setup() {
 }
 
 void Controller::read_counts() {
-    // One critical section for both legs: this runs every inner tick.
-    CriticalSection cs(b_);
-    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) counts_[i] = enc_[i].count_locked();
+    // One critical section for both legs' 16-bit counters (this runs every
+    // inner tick); the 32-bit counts are extended with interrupts on.
+    // Written out per leg: as a loop, avr-gcc indexed and spilled.
+    static_assert(cfg::LEG_COUNT == 2, "read_counts reads two legs");
+    uint16_t r0, r1;
+    {
+        CriticalSection cs(b_);
+        r0 = enc_[0].raw_locked();
+        r1 = enc_[1].raw_locked();
+    }
+    counts_[0] = enc_[0].fold(r0);
+    counts_[1] = enc_[1].fold(r1);
 }
 
 void Controller::loop() {

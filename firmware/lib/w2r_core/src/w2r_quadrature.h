@@ -11,6 +11,13 @@
 // 2x and 1x: only channel A interrupts (both edges, or rising only); B is
 // read with it and gives the direction (forward: A rises with B low, falls
 // with B high). Half or a quarter of the interrupts, and of the resolution.
+//
+// The interrupt counts in 16 bits (two loads and two stores an edge instead
+// of four each, and two registers fewer to save: ~20 of the handler's ~115
+// cycles on the AVR); loop context extends it to the 32-bit count. That is
+// exact while fewer than 32768 edges pass between two folds:
+// the inner tick folds (fold) every millisecond, and a leg makes ~7 edges a
+// millisecond at the motors' top speed (over 4 s of edges in hand).
 #ifndef W2R_QUADRATURE_H
 #define W2R_QUADRATURE_H
 
@@ -22,7 +29,7 @@ namespace w2r {
 
 class Quadrature {
 public:
-    Quadrature() : count_(0), errors_(0), last_(0), decoding_(4) {}
+    Quadrature() : raw_(0), errors_(0), last_(0), decoding_(4), base_(0), raw_base_(0) {}
 
     // Latch the current levels without counting (at start-up).
     void init(bool a, bool b, uint8_t decoding = 4) {
@@ -41,7 +48,7 @@ public:
         if (d == 0) {
             if (errors_ != 0xFFFFu) errors_ = errors_ + 1;
         } else {
-            count_ = count_ + d;
+            raw_ = (uint16_t)(raw_ + (uint16_t)(int16_t)d);
         }
     }
 
@@ -51,24 +58,33 @@ public:
     __attribute__((always_inline)) void a_edge(bool a, bool b) {
         if (decoding_ == 1) a = true;
         // An increment or a decrement of the loaded count, not the sum
-        // with a 32-bit +-1: four fewer registers for the handler to save.
-        int32_t c = count_;
+        // with a +-1: fewer registers for the handler to save.
+        uint16_t c = raw_;
         if (a != b) {
             ++c;
         } else {
             --c;
         }
-        count_ = c;
+        raw_ = c;
     }
 
     // Loop context.
     int32_t count(Board& b) const {
         CriticalSection cs(b);
-        return count_;
+        return count_locked();
     }
     // For a caller that already holds a CriticalSection (reading both legs
     // under one costs half the interrupt toggling of two count() calls).
-    int32_t count_locked() const { return count_; }
+    int32_t count_locked() const { return base_ + (int16_t)(uint16_t)(raw_ - raw_base_); }
+    // The inner tick's read in two halves: the interrupt's counter under the
+    // caller's critical section (two loads), then, interrupts on again, the
+    // count with those edges folded into the 32-bit base (see above).
+    uint16_t raw_locked() const { return raw_; }
+    int32_t fold(uint16_t raw) {
+        base_ += (int16_t)(uint16_t)(raw - raw_base_);
+        raw_base_ = raw;
+        return base_;
+    }
     uint16_t errors_locked() const { return errors_; }
     uint16_t errors(Board& b) const {
         CriticalSection cs(b);
@@ -78,7 +94,8 @@ public:
     // Homing: the count becomes the stop's angle.
     void set(Board& b, int32_t counts) {
         CriticalSection cs(b);
-        count_ = counts;
+        base_ = counts;
+        raw_base_ = raw_;
     }
 
     // Gray-code step between two different states: +1, -1, or 0 (illegal).
@@ -93,10 +110,12 @@ public:
 private:
     static uint8_t code(bool a, bool b) { return (uint8_t)((a ? 2 : 0) | (b ? 1 : 0)); }
 
-    volatile int32_t count_;
+    volatile uint16_t raw_;  // the interrupt's count, modulo 2^16
     volatile uint16_t errors_;
     volatile uint8_t last_;
     uint8_t decoding_;
+    int32_t base_;       // loop context: the count at the last fold
+    uint16_t raw_base_;  // raw_ at the last fold
 };
 
 }  // namespace w2r
