@@ -20,8 +20,10 @@ single-byte transfers.
 
 Everything the robot spends is counted: the three steps at their rates
 (walking inputs, then rolling inputs turning full revolutions), the
-telemetry's Serial.write copy into the core's ring, the UART's per-byte
-transmit interrupt, and the encoder interrupts at the top edge rate the
+telemetry's copy into the transmit ring of the firmware's USART driver
+(firmware/src/w2r_usart.h, the code main.cpp runs; the core's Serial is not
+linked), the driver's per-byte data-register-empty interrupt, and the
+encoder interrupts at the top edge rate the
 spec's motors can produce (no-load speed at the duty clamp on the full
 battery, with each leg's encoder_decoding); interrupts are measured as the
 cycles they steal, so vector entry and exit are in. The worst loop() pass
@@ -137,8 +139,8 @@ def analyse(res: dict, rates=None) -> dict:
     rows = [
         ("outer step: IMU read + estimator + gait", outer, res["outer_hz"]),
         ("inner step: 2 x PID + motors + stall watch", s["inner_step"], res["inner_hz"]),
-        ("telemetry: fill + encode + CRC + Serial.write copy", s["telemetry"], res["telemetry_hz"]),
-        (f"UART TX interrupt, per byte ({frame} B frames)", tx, frame * res["telemetry_hz"]),
+        ("telemetry: fill + encode + CRC + copy into TX ring", s["telemetry"], res["telemetry_hz"]),
+        (f"USART TX interrupt, per byte ({frame} B frames)", tx, frame * res["telemetry_hz"]),
         ("encoder interrupts at top speed, per interrupt", enc, round(isr_per_s)),
     ]
     table = []
@@ -173,14 +175,22 @@ def analyse(res: dict, rates=None) -> dict:
 
 
 LIMITS = """What the ATmega328P proxy cannot tell about the ATmega4809: the same AVR
-instruction set and cycle counts for the firmware's own code, but the
+instruction set and cycle counts for the firmware's own code, including its
+USART driver and encoder handler (the same C++ on both chips), but the
 megaAVR's interrupt entry is its own (its CPUINT and vector table; the
-vectors here are the 328P's pin-change and USART vectors), its Serial is
-the megaAVR core's HardwareSerial (its write and TX interrupt are other
-code than the classic core's measured here), the port handler reads VPORTx
-(single-cycle I/O there, PINx here) and SPI bus time is modelled (18 cycles
-a byte at 8 MHz), not simulated. Figures are the proxy's, +-10 % or so for
-the interrupt and serial parts on the real board."""
+vectors here are the 328P's pin-change and USART0 vectors), its USART3
+registers sit in extended I/O (lds/sts, as UDR0 / UCSR0B do here) and its
+port handler reads VPORTx (single-cycle I/O there, PINx here). The proxy's
+one pin-change handler serves both legs (pins 10-13 are all PORTB on a
+328P); on the UNO WiFi Rev2 the front leg's channel A is PB1 and the rear's
+PE2, so each port handler decodes one leg: the figure here is the dearer
+one. Not counted: the receive interrupt (about as dear as the transmit one
+a byte), since the host sends a few bytes per command (and per heartbeat
+when safety.link_timeout_s is set), not a stream. SPI bus time is modelled
+(18 cycles a byte at 8 MHz), not simulated; the IMU's chip select and
+data-ready line go through digitalWrite / digitalRead as in main.cpp.
+Figures are the proxy's, +-10 % or so for the interrupt parts on the real
+board."""
 
 
 def main(argv=None) -> int:
@@ -219,7 +229,7 @@ def main(argv=None) -> int:
     for e in a["edge_rates"]:
         say(f"  {e['leg']} encoder at top speed: {e['edges_per_s']:.0f} edges/s, {e['decoding']}x decoding -> "
               f"{e['isr_per_s']:.0f} interrupts/s")
-    say(f"  PID update alone: {a['pid_update_cycles']} cycles; one frame's Serial.write copy: "
+    say(f"  PID update alone: {a['pid_update_cycles']} cycles; one frame's copy into the TX ring: "
           f"{a['serial_copy_cycles']} cycles; IMU read {a['spi_bytes']} SPI bytes per sample; "
           f"idle loop() pass {a['loop_pass_cycles']} cycles")
     say(LIMITS)

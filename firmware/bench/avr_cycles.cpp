@@ -11,8 +11,11 @@
 // saves and the reti are in: the encoder handler is the firmware's own
 // (w2r_encoder_ports.h on the pin-change interrupts, PB2..PB5 = pins 10..13
 // toggled as outputs, which raise pin-change interrupts as inputs would); the
-// UART data-register-empty handler is the core's. The serial copy is the
-// core's con.write into its ring, inside send_telemetry as in main.cpp.
+// USART data-register-empty handler is the firmware's driver's (w2r_usart.h
+// on USART0). The serial copy is that driver's write into its ring, inside
+// send_telemetry as in main.cpp. The core's Serial is not linked (its
+// vectors are the driver's): the results go out through the same driver
+// (Console).
 #include <Arduino.h>
 #include <avr/sleep.h>
 
@@ -405,7 +408,7 @@ __attribute__((noinline)) void measure_parts(uint32_t bias) {
         }
         PCMSK0 = 0;
     }
-    // The UART's data-register-empty interrupt: stolen cycles per byte while
+    // The USART's data-register-empty interrupt: stolen cycles per byte while
     // the ring drains during a fixed workload.
     Stat txb = {0, 0, 0, 0};
     {
