@@ -87,7 +87,7 @@ void Controller::loop() {
     }
     tx_.pump(b_);
     // Not in a pass that ran the outer step: outer + inner + a telemetry
-    // frame (its encoding and the core's byte-by-byte copy into the ring)
+    // frame (its fill, encoding, CRC and copy into the ring, ~5700 cycles)
     // would overrun the 1 kHz tick on the AVR; the next pass, well under a
     // millisecond later, sends it.
     if (telem_pending_ && !outer && send_telemetry()) telem_pending_ = false;

@@ -1,6 +1,6 @@
 // The controller: owns every core module and runs them from loop().
 // firmware/src/main.cpp creates one with its Board and calls
-//   setup()                 once, after the board's pins, SPI and Serial are up
+//   setup()                 once, after the board's pins, SPI and serial link are up
 //   loop()                  as often as possible (it never waits)
 //   encoder_init(leg, a, b) before attaching the encoder interrupts
 //   encoder_edge(leg, a, b) from the encoder pin-change ISRs
