@@ -5,12 +5,28 @@
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 
-from . import yamlsrc
-from .diag import Diagnostics, SpecInvalid
-from .model import Model
+# The exports below that live in submodules (Model, SpecInvalid,
+# Diagnostics) and the submodules the functions here use are imported on
+# first use: a warm `w2r-hil run` imports this package for its path and
+# spec_files() only, and the spec model (dataclasses, typing, the guard
+# compiler) costs a fresh process more than the emulation of a second.
+_LAZY = {"Model": ("model", "Model"), "SpecInvalid": ("diag", "SpecInvalid"),
+         "Diagnostics": ("diag", "Diagnostics")}
+_SUBMODULES = ("yamlsrc", "diag", "model")
+
+
+def __getattr__(name):
+    import importlib
+    if name in _LAZY:
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module("." + module, __name__), attr)
+        globals()[name] = value
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module("." + name, __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # The default spec is 10 kB; YAML parsing is pure Python (about 1 s per MB),
@@ -47,6 +63,7 @@ def _resolve(doc, path: str, diag: Diagnostics, chain: list):
 
     chain: the real paths of the files that include this one, outermost
     first (a loop is found by the file's identity, not its spelling)."""
+    from . import yamlsrc
     if not isinstance(doc, yamlsrc.LMap) or "extends" not in doc:
         return doc
     value, at = doc["extends"], doc.pos("extends")
@@ -94,6 +111,8 @@ def _resolve(doc, path: str, diag: Diagnostics, chain: list):
 def check_spec(path: str):
     """Validate a spec file (and the base specs it extends); returns
     (model or None, Diagnostics)."""
+    from . import yamlsrc
+    from .diag import Diagnostics
     try:
         with open(path, encoding="utf-8") as fh:
             text = fh.read(MAX_SPEC_BYTES + 1)
@@ -112,6 +131,8 @@ def check_spec(path: str):
     doc = _resolve(doc, path, diag, [os.path.realpath(path)])
     if doc is None:
         return None, diag
+    import dataclasses
+
     from .validate import validate
     model = validate(doc, diag, path)
     if model is not None:
@@ -139,6 +160,8 @@ def spec_files(path: str) -> list:
         if real in seen or b"extends" not in data:
             break
         seen.add(real)
+        from . import yamlsrc
+        from .diag import Diagnostics
         try:
             doc = yamlsrc.load(data.decode("utf-8"), Diagnostics(path, ""))
         except UnicodeDecodeError:
@@ -152,6 +175,7 @@ def spec_files(path: str) -> list:
 
 def load_spec(path: str) -> Model:
     """The validated model of a spec (with its spec hash), or SpecInvalid."""
+    from .diag import SpecInvalid
     model, diag = check_spec(path)
     if model is None:
         raise SpecInvalid(diag)

@@ -150,8 +150,11 @@ def generate(spec_path, root, model=None):
     """
     from w2r.codegen import load_spec
     from w2r.codegen.render import render_all
+
+    from .specview import full_model
     if model is None:
         model = load_spec(str(spec_path))
+    model = full_model(model)
     files, _, _ = render_all(model, os.path.basename(str(spec_path)))
     h = hashlib.sha256()
     for name in sorted(files):
@@ -231,34 +234,49 @@ def spec_bytes(spec_path) -> bytes:
     return b"".join(b"%d\0" % len(data) + data for _, data in files)
 
 
+def model_hash(spec_path):
+    """The hash (a sha256 object, to extend) of what a spec's validated
+    model is a function of: the Python version, the spec's path as given,
+    the generator's files and the spec's bytes with its bases'."""
+    h = hashlib.sha256()
+    h.update(sys.version.encode() + b"\0" + str(spec_path).encode() + b"\0" + _codegen_digest().encode())
+    h.update(spec_bytes(spec_path))
+    return h
+
+
+def write_cache_file(path, data: bytes):
+    """Put data at path in the cache whole (a temporary renamed into
+    place); a cache that cannot be written only costs the next run."""
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def load_model(spec_path, root=None):
     """The validated model of a spec (w2r.codegen.load_spec), kept in the
     build cache under a key of the spec's bytes (with its bases'), its path as given, the
-    generator's files and the Python version: an unchanged spec is not
+    generator's files and the Python version (model_hash): an unchanged spec is not
     parsed and validated again by every `w2r-hil` process (validation
     fits the leg splines with numpy). Raises SpecInvalid as load_spec does;
-    only valid models are cached."""
+    only valid models are cached. (A run reads the plain-data view of it,
+    hil.specview.load_view.)"""
     import pickle
-    import sys as _sys
     spec_path = str(spec_path)
-    h = hashlib.sha256()
-    h.update(_sys.version.encode() + b"\0" + spec_path.encode() + b"\0" + _codegen_digest().encode())
-    h.update(spec_bytes(spec_path))
-    path = cache_root(root) / "models" / (h.hexdigest()[:24] + ".pickle")
+    path = cache_root(root) / "models" / (model_hash(spec_path).hexdigest()[:24] + ".pickle")
     try:
         return pickle.loads(path.read_bytes())
     except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError):
         pass
     from w2r.codegen import load_spec
     model = load_spec(spec_path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-        with os.fdopen(fd, "wb") as f:
-            pickle.dump(model, f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-    except OSError:
-        pass  # a read-only cache only costs the next run the validation
+    write_cache_file(path, pickle.dumps(model, protocol=pickle.HIGHEST_PROTOCOL))
     return model
 
 

@@ -367,7 +367,7 @@ def _main(argv=None):
         recording = None if args.physics else load(args.imu, segment=args.segment)
         if recording is not None:
             _say_source(recording)
-        model, spec_path = session.load_model(args.gait)
+        model, spec_path = session.load_model(args.gait, view=True)
         if args.verb == "run":
             if args.loop and args.duration is None:
                 raise UsageError("run --loop needs --duration (a looping recording never ends)")

@@ -249,9 +249,13 @@ def plant_params(model, plant=None):
 
 def config_from_spec(model, step_us=50, loop=False, plant=None, initial_deg=(0.0, 0.0)):
     """HilConfig for a validated w2r.codegen model (pins, rates, plant)."""
-    from w2r.codegen.board import BOARDS
+    from .specview import SpecView
     p = plant_params(model, plant)
-    board = BOARDS[model.robot.get("board", "uno_wifi_rev2")]
+    if isinstance(model, SpecView):
+        board = model.board
+    else:
+        from w2r.codegen.board import BOARDS
+        board = BOARDS[model.robot.get("board", "uno_wifi_rev2")]
     cfg = Config()
     cfg.size = ctypes.sizeof(Config)
     cfg.step_us = step_us

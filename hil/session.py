@@ -43,15 +43,24 @@ class EmulationError(Exception):
     """The emulation failed: firmware hang, build or protocol trouble."""
 
 
-def load_model(path=None):
-    from w2r.codegen import SpecInvalid
+def load_model(path=None, view=False):
+    """(model, path) of a spec (default: the repository's gait.yaml), or
+    SpecError. view=True: the plain-data SpecView a run reads (hil.specview;
+    a warm cache imports none of the generator's model), else the
+    validated w2r.codegen model."""
     path = path or str(hilbuild.default_spec())
     if not os.path.isfile(path):
         raise SpecError("%s: no such spec file" % path)
     try:
+        if view:
+            from .specview import load_view
+            return load_view(path), path
         return hilbuild.load_model(path), path
-    except SpecInvalid as e:
-        raise SpecError(str(e).strip()) from None
+    except Exception as e:
+        from w2r.codegen import SpecInvalid
+        if isinstance(e, SpecInvalid):
+            raise SpecError(str(e).strip()) from None
+        raise
 
 
 class Noise:
@@ -83,9 +92,13 @@ class Emulator:
 
     def __init__(self, recording, model, spec_path, loop=False, faults=(), noise=0.0, seed=1,
                  sanitize=False, sketch=False, physics=None, leg_start=None):
-        from w2r.codegen.protocol import layout_dict
+        from .specview import SpecView
         self.model = model
-        self.layout = layout_dict(model)
+        if isinstance(model, SpecView):
+            self.layout = model.layout
+        else:
+            from w2r.codegen.protocol import layout_dict
+            self.layout = layout_dict(model)
         initial = check_leg_start(model, leg_start or {})
         lib = hilbuild.build("asan" if sanitize else "normal", sketch=sketch, spec=spec_path, model=model)
         try:

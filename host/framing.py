@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import struct
 from binascii import crc_hqx
-from typing import NamedTuple
+from collections import namedtuple
 
 SYNC = 0xA5
 _SYNC_B = b"\xa5"
@@ -31,13 +31,13 @@ def crc16(data, crc: int = 0xFFFF) -> int:
     return crc_hqx(data, crc)
 
 
-class Frame(NamedTuple):
-    """One checked frame.  ``payload`` is the raw payload; ``values(frame)``
-    of a FrameDecoder (or ``unpack``) turns it into named fields."""
-    name: str      # message name from the layout ("telemetry", "ack", ...)
-    type: int      # message id
-    seq: int       # device sequence number (u8)
-    payload: bytes
+# collections.namedtuple, not typing.NamedTuple: the same class, without
+# importing typing (a few ms of every `w2r-hil run` and `w2r-host` start).
+Frame = namedtuple("Frame", ("name", "type", "seq", "payload"))
+Frame.__doc__ = """One checked frame: ``name`` (the layout's message name, "telemetry",
+"ack", ...), ``type`` (message id), ``seq`` (device sequence number, u8),
+``payload`` (the raw payload bytes); ``values(frame)`` of a FrameDecoder
+(or ``unpack``) turns the payload into named fields."""
 
 
 class Stats:

@@ -59,8 +59,6 @@ Why the numerical settings (see also hil/README.md):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Optional
 
 # numpy, ElementTree and the leg evaluator are imported where the model is
 # built: a warm `w2r-hil run --physics` takes the MJCF from the cache
@@ -78,15 +76,37 @@ STEP_LENGTH_M = 2.0            # a step is a plateau this long, so the robot sta
 LEG_NAMES = ("front", "rear")
 
 
-@dataclass(frozen=True)
 class World:
     """What the robot stands on. A slope tilts gravity (not the floor): the
-    floor stays z = 0, x runs along the slope, uphill is +x."""
-    friction: float = DEFAULT_FRICTION
-    slope_deg: float = 0.0
-    step_mm: Optional[float] = None     # step height, or None for flat ground
-    step_x_m: Optional[float] = None    # x of the step's near edge
-    timestep_s: float = DEFAULT_TIMESTEP_S
+    floor stays z = 0, x runs along the slope, uphill is +x.
+
+    Immutable, compared and hashed by value, repr'd by its fields (the MJCF
+    cache key holds the repr): a dataclass in all but the import, which a
+    warm `w2r-hil run --physics` (no w2r.codegen model) does not pay."""
+    FIELDS = ("friction", "slope_deg", "step_mm", "step_x_m", "timestep_s")
+    __slots__ = FIELDS
+
+    def __init__(self, friction: float = DEFAULT_FRICTION, slope_deg: float = 0.0,
+                 step_mm=None,       # step height, or None for flat ground
+                 step_x_m=None,      # x of the step's near edge
+                 timestep_s: float = DEFAULT_TIMESTEP_S):
+        for name, value in zip(self.FIELDS, (friction, slope_deg, step_mm, step_x_m, timestep_s)):
+            object.__setattr__(self, name, value)
+
+    def _values(self):
+        return tuple(getattr(self, name) for name in self.FIELDS)
+
+    def __setattr__(self, name, value):
+        raise AttributeError("World is immutable (cannot assign to field %r)" % name)
+
+    def __eq__(self, other):
+        return self._values() == other._values() if type(other) is World else NotImplemented
+
+    def __hash__(self):
+        return hash(self._values())
+
+    def __repr__(self):
+        return "World(%s)" % ", ".join("%s=%r" % (name, getattr(self, name)) for name in self.FIELDS)
 
     def check(self) -> None:
         """Raise ValueError with one sentence naming the bad option."""
@@ -348,7 +368,7 @@ def build_mjcf(model, world: World = World()):
 
 # -- the cache: a warm `w2r-hil run --physics` skips numpy and the build
 
-CACHE_VERSION = b"mjcf-1"
+CACHE_VERSION = b"mjcf-2"
 
 
 def model_inputs(model) -> tuple:
@@ -383,9 +403,15 @@ def _source_digest():
 
 
 def cache_key(model, world: World) -> str:
+    """The entry of build_mjcf(model, world): the code behind it, the
+    model's inputs (a hil.specview.SpecView by its own key, which covers
+    everything the model is made from) and the world."""
     import hashlib
+
+    from w2r.hil.specview import SpecView
     h = hashlib.sha256(_source_digest().encode() + b"\0")
-    h.update(repr(model_inputs(model)).encode() + b"\0" + repr(world).encode())
+    part = "view " + model.key if isinstance(model, SpecView) else repr(model_inputs(model))
+    h.update(part.encode() + b"\0" + repr(world).encode())
     return h.hexdigest()[:24]
 
 
@@ -399,36 +425,49 @@ def cache_dir():
     return Path(env) if env else hilbuild.cache_root() / "mjcf"
 
 
+def _plain(v):
+    """v with numpy's scalars (float subclasses) as builtin numbers, so
+    marshal stores it."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return type(v)(_plain(x) for x in v)
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, int):
+        return int(v)
+    if isinstance(v, float):
+        return float(v)
+    return v
+
+
 def cached_mjcf(model, world: World = World()):
     """build_mjcf(model, world), kept in the per-user build cache
     (~/.cache/w2r/hil/mjcf/) under a key of everything it depends on
     (cache_key): the same text and meta, without importing numpy or
-    evaluating the legs again. World errors are raised as build_mjcf
-    raises them; a cache that cannot be read or written costs a build."""
-    import pickle
+    evaluating the legs again. model: a w2r.codegen model or its
+    hil.specview.SpecView. World errors are raised as build_mjcf raises
+    them; a cache that cannot be read or written costs a build. Stored
+    with marshal (builtins only): reading it imports nothing."""
+    import marshal
 
     from w2r.hil import build as hilbuild
-    if model.geometry is None:
-        return build_mjcf(model, world)  # its error
+    from w2r.hil.specview import SpecView, full_model
+    if (not model.has_geometry) if isinstance(model, SpecView) else model.geometry is None:
+        return build_mjcf(full_model(model), world)  # its error
     world.check()
-    path = cache_dir() / (cache_key(model, world) + ".pickle")
+    path = cache_dir() / (cache_key(model, world) + ".marshal")
     try:
-        xml, meta = pickle.loads(path.read_bytes())
+        with open(path, "rb") as f:
+            xml, meta = marshal.load(f)
         if isinstance(xml, str) and isinstance(meta, dict):
             return xml, meta
-    except (OSError, EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError, ImportError):
+    except (OSError, EOFError, ValueError, TypeError):
         pass
-    xml, meta = build_mjcf(model, world)
-    import os
-    import tempfile
-    tmp = None
+    xml, meta = build_mjcf(full_model(model), world)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-        with os.fdopen(fd, "wb") as f:
-            pickle.dump((xml, meta), f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-    except OSError:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)  # a read-only or full cache only costs the next run the build
+        blob = marshal.dumps((xml, _plain(meta)))
+    except ValueError:
+        return xml, meta   # a value marshal cannot store: no entry, still correct
+    hilbuild.write_cache_file(path, blob)
     return xml, meta
