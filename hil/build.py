@@ -101,6 +101,33 @@ def mujoco_dist():
     return inc, lib, version
 
 
+_preloaded = []
+
+
+def load_library(path):
+    """ctypes handle of a built HIL library (a private copy of it: every
+    Device gets its own firmware globals).
+
+    This environment's libmujoco is loaded first, RTLD_GLOBAL. The cache
+    is shared by every checkout and keyed by content and MuJoCo version, so
+    a cached library's RUNPATH may name the venv of the checkout that built
+    it, deleted since; a library already loaded under the soname it NEEDs
+    satisfies the dynamic linker whatever that RUNPATH says.
+    """
+    import ctypes
+    import shutil
+    import tempfile
+    if not _preloaded:
+        _preloaded.append(ctypes.CDLL(str(mujoco_dist()[1]), mode=os.RTLD_NOW | os.RTLD_GLOBAL))
+    tmpdir = tempfile.mkdtemp(prefix="w2r-hil-")
+    private = os.path.join(tmpdir, os.path.basename(str(path)))
+    shutil.copyfile(path, private)
+    try:
+        return ctypes.CDLL(private, mode=os.RTLD_NOW | os.RTLD_LOCAL)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+
+
 def repo_root():
     """The checkout holding firmware/ (hil/ sits at its top level)."""
     env = os.environ.get("W2R_ROOT")

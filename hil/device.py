@@ -14,8 +14,6 @@ share them.
 import array
 import ctypes
 import os
-import shutil
-import tempfile
 
 from . import build as hilbuild
 
@@ -370,13 +368,7 @@ class Device:
     def __init__(self, recording, config, lib_path, physics=None, model=None):
         """recording: the IMU session to replay, or None with physics (a
         Physics; model: the spec it was built from) for the twin."""
-        self._tmpdir = tempfile.mkdtemp(prefix="w2r-hil-")
-        private = os.path.join(self._tmpdir, os.path.basename(lib_path))
-        shutil.copyfile(lib_path, private)
-        try:
-            self.lib = ctypes.CDLL(private, mode=os.RTLD_NOW | os.RTLD_LOCAL)
-        finally:
-            shutil.rmtree(self._tmpdir, ignore_errors=True)
+        self.lib = hilbuild.load_library(lib_path)
         _bind(self.lib)
         self.config = config
         self.recording = recording

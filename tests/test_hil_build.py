@@ -58,3 +58,29 @@ def test_a_changed_spec_is_a_new_build_with_its_own_tables(tmp_path):
     result = replay(Emulator(rec, model, str(other)), [], 2.0)
     assert len(result.lines) == pytest.approx(50, abs=2)
     assert result.identify["spec_hash"] == model.spec_hash != load_spec(SPEC).spec_hash
+
+
+def test_a_cached_library_loads_after_the_checkout_that_built_it_is_gone(tmp_path):
+    # The cache is shared by every checkout; a library built by another
+    # one carries that venv's RUNPATH. Overwrite it with a path of the same
+    # length that does not exist, as after `rm -rf` of that checkout.
+    import sys
+    lib = hilbuild.build("normal", spec=SPEC)
+    data = bytearray(lib.read_bytes())
+    # Whichever checkout built it (a cache hit may be another's).
+    import re
+    m = re.search(rb"/[^\0]*/site-packages/mujoco\0", bytes(data))
+    assert m, "the library names a MuJoCo directory in its RUNPATH"
+    at, runpath = m.start(), m.group()[:-1]
+    gone = b"/" + b"x" * (len(runpath) - 1)
+    data[at:at + len(runpath)] = gone
+    moved = tmp_path / lib.name
+    moved.write_bytes(bytes(data))
+    probe = ("import ctypes, sys\n"
+             "from w2r.hil import build\n"
+             "lib = build.load_library(sys.argv[1])\n"
+             "lib.hil_twin_mujoco_version.restype = ctypes.c_char_p\n"
+             "print(lib.hil_twin_mujoco_version().decode())\n")
+    out = subprocess.run([sys.executable, "-c", probe, str(moved)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == hilbuild.mujoco_dist()[2]
