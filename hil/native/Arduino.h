@@ -59,10 +59,12 @@ void detachInterrupt(uint8_t interrupt);
 void noInterrupts(void);
 void interrupts(void);
 
-// Serial (USART3 to the USB bridge on the UNO WiFi Rev2): a TX ring of 63
+// Serial, for programs that use the core's (the self-test sketch; the
+// firmware has its own USART driver on USART3's registers, avr/io.h and
+// hil_usart.cpp). USART3 to the USB bridge on the UNO WiFi Rev2: a TX ring of 63
 // bytes draining at baud/10 bytes per virtual second. Unlike the real core,
 // write() never waits when the ring is full: the byte is dropped and
-// counted (tests assert the firmware never lets that happen).
+// counted.
 class HardwareSerial {
 public:
     void begin(unsigned long baud);
