@@ -63,7 +63,7 @@ def test_firmware_drives_usart3_at_the_rate_its_baud_register_gives(spec):
     assert emu.layout["modes"][tel[-1]["req_mode"]] == "walk"
 
 
-def test_avr_build_links_the_driver_not_the_cores_serial(tmp_path):
+def test_avr_build_links_the_drivers_not_the_cores_serial_or_analogwrite(tmp_path):
     if shutil.which("avr-g++") is None or shutil.which("avr-nm") is None:
         if os.environ.get("W2R_REQUIRE_TOOLCHAINS") == "1":
             pytest.fail("avr-g++ missing and W2R_REQUIRE_TOOLCHAINS=1")
@@ -74,6 +74,9 @@ def test_avr_build_links_the_driver_not_the_cores_serial(tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     syms = subprocess.run(["avr-nm", "-C", str(build / "walk2roll.elf")], capture_output=True, text=True).stdout
     assert "HardwareSerial" not in syms and "Serial" not in syms.replace("serialEventRun", "")
+    # The motor PWM goes straight to the timer compare registers
+    # (firmware/src/w2r_pwm.h), not through the core's analogWrite.
+    assert "analogWrite" not in syms
     # The 328P's USART0 RX-complete and data-register-empty vectors are the driver's.
     vectors = {l.split()[-1] for l in syms.splitlines() if l.split()[-1].startswith("__vector_")}
     assert {"__vector_18", "__vector_19"} <= vectors

@@ -218,6 +218,28 @@ def test_constant_duty_drives_leg_to_the_stop_and_it_holds(model, sketch_lib):
     assert dev.leg(0)["min_seen_deg"] > -11.0
 
 
+def test_pwm_pins_drive_from_their_timer_compare_channels(model, sketch_lib):
+    """As the megaAVR core's analogWrite on the UNO WiFi Rev2 (pin 3 on TCB1,
+    pin 9 on TCA0's WO0): 1..255 go to the pin's compare channel (255 is past
+    the period of 254, so always high), 0 is a digital low with the channel
+    off, and the motor sees the channel's compare / 255."""
+    dev = make(model, sketch_lib)
+    dev.setup()
+    duty = sym(dev, ctypes.c_int16 * 2, "sk_duty")
+    t = 0.05
+    for value, expect in ((100, 100 / 255), (255, 1.0), (1, 1 / 255)):
+        duty[0], duty[1] = value, -value
+        t += 0.01
+        dev.run_until(t)
+        for leg, pin in ((0, 3), (1, 9)):
+            assert dev.pin(pin)["pwm"] == value, (value, pin)
+            assert abs(dev.leg(leg)["duty"]) == pytest.approx(expect), (value, pin)
+    duty[0] = duty[1] = 0
+    dev.run_until(t + 0.01)
+    for pin in (3, 9):
+        assert dev.pin(pin) == {"level": 0, "mode": 1, "pwm": -1}, pin
+
+
 def test_standby_coasts_and_brake_stops_quickly(model, sketch_lib):
     def spin_down(mode):
         dev = make(model, sketch_lib)

@@ -20,6 +20,7 @@
 #include <avr/sleep.h>
 
 #include "../src/w2r_encoder_ports.h"
+#include "../src/w2r_pwm.h"
 #include "../src/w2r_usart.h"
 #include "w2r_config.h"
 #include "w2r_controller.h"
@@ -81,7 +82,7 @@ public:
         if (pin != w2r::cfg::IMU_INT_PIN) return level;
         return (regs_[w2r::Lsm6ds3::REG_INT1_CTRL] & regs_[w2r::Lsm6ds3::REG_STATUS] & 0x03) != 0;
     }
-    void pwm_write(uint8_t pin, uint8_t duty) override { analogWrite(pin, duty); }
+    void pwm_write(uint8_t pin, uint8_t duty) override { w2r::pwm::write(pin, duty); }  // as main.cpp
     // The fake clock moves only when the benchmark moves it: the IMU's boot
     // wait in setup() takes no simulated time.
     void wait_us(uint32_t us) override { fake_us += us; }

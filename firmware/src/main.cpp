@@ -19,6 +19,7 @@
 #include "w2r_config.h"
 #include "w2r_controller.h"
 #include "w2r_encoder_ports.h"
+#include "w2r_pwm.h"
 #include "w2r_usart.h"
 
 // Defined by the HIL only (hil/native/hil_clock.cpp: the virtual clock skips
@@ -104,7 +105,7 @@ public:
     void pin_write(uint8_t pin, bool high) override { digitalWrite(pin, high ? HIGH : LOW); }
     // IMU_INT_PIN: the LSM6DS3's INT1 (data-ready), polled every loop() pass.
     bool pin_read(uint8_t pin) override { return digitalRead(pin) == HIGH; }
-    void pwm_write(uint8_t pin, uint8_t duty) override { analogWrite(pin, duty); }
+    void pwm_write(uint8_t pin, uint8_t duty) override { w2r::pwm::write(pin, duty); }
     // The project's USART driver (w2r_usart.h), not the core's Serial.
     int serial_read() override { return w2r::usart::read(); }
     int serial_room() override { return w2r::usart::room(); }

@@ -183,6 +183,13 @@ static void stall_trips() {
     CHECK_EQ(c.duty(0), 0);  // target = position: nothing to do
 }
 
+// One inner tick of the stall watch: it counts ticks of
+// cfg::INNER_PERIOD_US; t is the test's clock for its own time checks.
+static bool tick(Safety& s, uint8_t leg, uint32_t& t, int16_t duty, int16_t lim, int32_t counts) {
+    t += cfg::INNER_PERIOD_US;
+    return s.check_stall(leg, duty, lim, counts);
+}
+
 // Saturation in bursts shorter than STALL_US with a dead encoder still trips;
 // any encoder motion starts the sum again.
 static void stall_sums_short_saturations() {
@@ -191,17 +198,17 @@ static void stall_sums_short_saturations() {
     const uint32_t burst = cfg::STALL_US / 3 + 1000;
     uint32_t t = 0;
     for (int k = 0; k < 2; ++k) {  // two bursts, each under STALL_US
-        for (uint32_t u = 0; u < burst; u += 1000) CHECK(!s.check_stall(1, t += 1000, lim, lim, 500));
-        for (int i = 0; i < 300; ++i) CHECK(!s.check_stall(1, t += 1000, 3, lim, 500));  // idle: not summed
+        for (uint32_t u = 0; u < burst; u += 1000) CHECK(!tick(s, 1, t, lim, lim, 500));
+        for (int i = 0; i < 300; ++i) CHECK(!tick(s, 1, t, 3, lim, 500));  // idle: not summed
     }
     bool tripped = false;
-    for (uint32_t u = 0; u < burst && !tripped; u += 1000) tripped = s.check_stall(1, t += 1000, -lim, lim, 500);
+    for (uint32_t u = 0; u < burst && !tripped; u += 1000) tripped = tick(s, 1, t, -lim, lim, 500);
     CHECK(tripped);
     CHECK_EQ(s.fault(), FAULT_STALL_REAR);
     s.clear();
     // A moving encoder never trips, however long the saturation lasts.
     int32_t c = 0;
-    for (uint32_t u = 0; u < 3 * cfg::STALL_US; u += 1000) CHECK(!s.check_stall(0, t += 1000, lim, lim, c += 3));
+    for (uint32_t u = 0; u < 3 * cfg::STALL_US; u += 1000) CHECK(!tick(s, 0, t, lim, lim, c += 3));
     CHECK_EQ(s.fault(), FAULT_NONE);
 }
 
@@ -214,21 +221,21 @@ static void stall_effort_below_saturation() {
     const int16_t under = (int16_t)(lim - 5);
     CHECK(under >= cfg::STALL_EFFORT_PWM);
     uint32_t t = 0;
-    for (uint32_t u = 0; u + 1000 < cfg::STALL_EFFORT_US; u += 1000) CHECK(!s.check_stall(1, t += 1000, under, lim, 500));
-    CHECK(!s.check_stall(1, t += 1000, (int16_t)(cfg::STALL_EFFORT_PWM - 1), lim, 500));  // a pause
-    for (uint32_t u = 0; u + 1000 < cfg::STALL_EFFORT_US; u += 1000) CHECK(!s.check_stall(1, t += 1000, -under, lim, 500));
+    for (uint32_t u = 0; u + 1000 < cfg::STALL_EFFORT_US; u += 1000) CHECK(!tick(s, 1, t, under, lim, 500));
+    CHECK(!tick(s, 1, t, (int16_t)(cfg::STALL_EFFORT_PWM - 1), lim, 500));  // a pause
+    for (uint32_t u = 0; u + 1000 < cfg::STALL_EFFORT_US; u += 1000) CHECK(!tick(s, 1, t, -under, lim, 500));
     int32_t c = 500;
-    for (uint32_t u = 0; u < 2 * cfg::STALL_EFFORT_US; u += 1000) CHECK(!s.check_stall(1, t += 1000, under, lim, c += 2));
+    for (uint32_t u = 0; u < 2 * cfg::STALL_EFFORT_US; u += 1000) CHECK(!tick(s, 1, t, under, lim, c += 2));
     bool tripped = false;
     uint32_t t0 = t;
-    while (!tripped && t - t0 < 2 * cfg::STALL_EFFORT_US) tripped = s.check_stall(1, t += 1000, under, lim, c);
+    while (!tripped && t - t0 < 2 * cfg::STALL_EFFORT_US) tripped = tick(s, 1, t, under, lim, c);
     CHECK(tripped);
     CHECK_EQ(s.fault(), FAULT_STALL_REAR);
     CHECK(t - t0 >= cfg::STALL_EFFORT_US && t - t0 <= cfg::STALL_EFFORT_US + 2000);
     // Holding a target with a small duty never trips.
     Safety h;
     for (uint32_t u = 0; u < 5 * cfg::STALL_EFFORT_US; u += 1000)
-        CHECK(!h.check_stall(0, t += 1000, (int16_t)(cfg::STALL_EFFORT_PWM - 1), lim, 0));
+        CHECK(!tick(h, 0, t, (int16_t)(cfg::STALL_EFFORT_PWM - 1), lim, 0));
 }
 
 static void imu_timeout_trips() {

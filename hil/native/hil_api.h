@@ -173,7 +173,7 @@ void hil_serial_stats(HilSerialStats* out);
 void hil_imu_state(HilImuState* out);
 int hil_pin_level(int pin);          /* what digitalRead would return */
 int hil_pin_mode(int pin);           /* -1 never set, else INPUT/OUTPUT/INPUT_PULLUP */
-int hil_pin_pwm(int pin);            /* last analogWrite value, -1 digital */
+int hil_pin_pwm(int pin);            /* compare value of the pin's enabled PWM channel, -1 digital */
 double hil_recording_end_s(void);
 
 /* Faults: absent_byte -1 restores a present IMU, else every SPI read returns

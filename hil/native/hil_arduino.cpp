@@ -15,7 +15,7 @@ void digitalWrite(uint8_t pin, uint8_t value) {
     if (!valid_pin(pin)) return;
     Pin& p = W.pins[pin];
     p.out = value != LOW;
-    p.pwm = -1;  // as on the AVR core: digitalWrite stops PWM on the pin
+    timer_output_off(pin);  // as the core's turnOffPWM: the pin shows OUT again
     if ((W.drv_mask >> pin) & 1) W.drv_dirty = true;
     if (pin == W.cfg.imu_cs_pin) {
         const bool low = p.mode == OUTPUT && !p.out;
@@ -34,14 +34,18 @@ int digitalRead(uint8_t pin) {
     return p.mode == INPUT_PULLUP ? HIGH : LOW;
 }
 
+// As the megaAVR core's analogWrite (wiring_analog.c) on the timer model:
+// the pin an output, below 1 / above 255 a digital level, else the pin's
+// compare channel (TCA0 CMPnBUF or TCBn CCMPH) with its output enabled; a
+// pin on no timer gets the level of the nearer end.
 void analogWrite(uint8_t pin, int value) {
     shim_call();
     if (!valid_pin(pin)) return;
-    Pin& p = W.pins[pin];
-    p.mode = OUTPUT;  // the core's analogWrite makes the pin an output
-    p.pwm = value < 0 ? 0 : value > 255 ? 255 : value;
-    p.out = p.pwm >= 128;
+    W.pins[pin].mode = OUTPUT;
     if ((W.drv_mask >> pin) & 1) W.drv_dirty = true;
+    if (value < 1) return digitalWrite(pin, LOW);
+    if (value > 255) return digitalWrite(pin, HIGH);
+    if (!timer_analog_write(pin, value)) digitalWrite(pin, value < 128 ? LOW : HIGH);
 }
 
 unsigned long micros(void) {
@@ -115,7 +119,12 @@ int hil_pin_level(int pin) {
 
 int hil_pin_mode(int pin) { return valid_pin(pin) ? W.pins[pin].mode : -1; }
 
-int hil_pin_pwm(int pin) { return valid_pin(pin) ? W.pins[pin].pwm : -1; }
+int hil_pin_pwm(int pin) {
+    double duty;
+    int cmp = -1;
+    if (!valid_pin(pin) || !timer_duty(pin, &duty, &cmp)) return -1;
+    return cmp;
+}
 
 void hil_set_input(int pin, int level) {
     if (!valid_pin(pin)) return;

@@ -1,6 +1,7 @@
 // The ATmega4809 peripherals the firmware touches as registers (avr/io.h):
 // the watchdog and the reset it causes, the reset-cause register, and the
-// port pin-change interrupts with their flags and VPORT input levels.
+// port pin-change interrupts with their flags and VPORT input levels, and
+// the PWM timers behind the motor driver's PWM inputs.
 #include "avr/interrupt.h"
 #include "avr/wdt.h"
 #include "hil_usart.h"
@@ -11,6 +12,10 @@ WDT_t w2r_hil_wdt;
 RSTCTRL_t w2r_hil_rstctrl;
 PORT_t w2r_hil_port[W2R_HIL_PORTS];
 VPORT_t w2r_hil_vport[W2R_HIL_PORTS];
+TCA_t w2r_hil_tca0;
+TCB_t w2r_hil_tcb[3];
+
+void w2r_hil_timer_written(void) { w2rhil::W.drv_dirty = true; }
 
 // The vectors a firmware may define with ISR(PORTx_PORT_vect); weak, so an
 // undefined one is a null pointer and the port has no handler.
@@ -40,11 +45,106 @@ uint64_t wdt_period_us(uint8_t code) {
 }
 }  // namespace
 
+namespace {
+// The UNO WiFi Rev2's PWM pins and their timer channels (ArduinoCore-megaavr
+// variants/uno2018/pins_arduino.h digital_pin_to_timer; TCA0's WOn on PORTB
+// bit n as wiring.c's init() routes it).
+struct PwmChannel {
+    int pin;
+    int tcb;  // TCBn, or -1 for TCA0
+    int wo;   // TCA0 compare channel
+};
+const PwmChannel PWM_CHANNELS[] = {{3, 1, 0}, {5, -1, 2}, {6, 0, 0}, {9, -1, 0}, {10, -1, 1}};
+
+const PwmChannel* pwm_channel(int pin) {
+    for (const PwmChannel& c : PWM_CHANNELS)
+        if (c.pin == pin) return &c;
+    return nullptr;
+}
+
+W2rHilTimerReg<uint16_t>& tca_cmp(int wo) {
+    TCA_SINGLE_t& t = w2r_hil_tca0.SINGLE;
+    return wo == 0 ? t.CMP0BUF : wo == 1 ? t.CMP1BUF : t.CMP2BUF;
+}
+
+// What the core's init() leaves before setup() (wiring.c): TCA0 single-slope
+// PWM at PER 254 with its outputs off, TCB0..2 in 8-bit PWM mode with the
+// period 254 in CCMPL, every compare at 128, all running. Plain stores: no
+// firmware is writing.
+void timers_reset() {
+    TCA_SINGLE_t& a = w2r_hil_tca0.SINGLE;
+    a.CTRLA.v = TCA_SINGLE_ENABLE_bm;
+    a.CTRLB.v = TCA_SINGLE_WGMODE_SINGLESLOPE_gc;
+    a.PER.v = 254;
+    a.CMP0BUF.v = a.CMP1BUF.v = a.CMP2BUF.v = 128;
+    for (TCB_t& b : w2r_hil_tcb) {
+        b.CTRLA.v = TCB_ENABLE_bm;
+        b.CTRLB.v = TCB_CNTMODE_PWM8_gc;
+        b.CCMPL.v = 254;
+        b.CCMPH.v = 128;
+    }
+}
+}  // namespace
+
+bool timer_duty(int pin, double* duty, int* compare) {
+    const PwmChannel* c = pwm_channel(pin);
+    if (!c) return false;
+    unsigned cmp, period;
+    if (c->tcb < 0) {
+        const TCA_SINGLE_t& a = w2r_hil_tca0.SINGLE;
+        if (!(a.CTRLA & TCA_SINGLE_ENABLE_bm) || !(a.CTRLB & (TCA_SINGLE_CMP0EN_bm << c->wo))) return false;
+        if ((a.CTRLB & TCA_SINGLE_WGMODE_gm) != TCA_SINGLE_WGMODE_SINGLESLOPE_gc) return false;
+        cmp = tca_cmp(c->wo);
+        period = a.PER + 1u;
+    } else {
+        const TCB_t& b = w2r_hil_tcb[c->tcb];
+        if (!(b.CTRLA & TCB_ENABLE_bm) || !(b.CTRLB & TCB_CCMPEN_bm)) return false;
+        if ((b.CTRLB & TCB_CNTMODE_gm) != TCB_CNTMODE_PWM8_gc) return false;
+        cmp = b.CCMPH;
+        period = b.CCMPL + 1u;
+    }
+    // Single-slope: high from BOTTOM until the compare matches; a compare
+    // past TOP never matches (always high).
+    *duty = cmp >= period ? 1.0 : static_cast<double>(cmp) / period;
+    if (compare) *compare = static_cast<int>(cmp);
+    return true;
+}
+
+void timer_output_off(int pin) {
+    const PwmChannel* c = pwm_channel(pin);
+    if (!c) return;
+    if (c->tcb < 0) {
+        w2r_hil_tca0.SINGLE.CTRLB &= static_cast<uint8_t>(~(TCA_SINGLE_CMP0EN_bm << c->wo));
+    } else {
+        w2r_hil_tcb[c->tcb].CTRLB &= static_cast<uint8_t>(~TCB_CCMPEN_bm);
+    }
+}
+
+bool timer_analog_write(int pin, int value) {
+    const PwmChannel* c = pwm_channel(pin);
+    if (!c) return false;
+    if (c->tcb < 0) {
+        tca_cmp(c->wo) = static_cast<uint16_t>(value);
+        w2r_hil_tca0.SINGLE.CTRLB |= static_cast<uint8_t>(TCA_SINGLE_CMP0EN_bm << c->wo);
+    } else {
+        w2r_hil_tcb[c->tcb].CCMPH = static_cast<uint8_t>(value);
+        w2r_hil_tcb[c->tcb].CTRLB |= static_cast<uint8_t>(TCB_CCMPEN_bm);
+    }
+    return true;
+}
+
+bool timer_map_matches(uint64_t pwm_pins_mask) {
+    uint64_t mask = 0;
+    for (const PwmChannel& c : PWM_CHANNELS) mask |= 1ULL << c.pin;
+    return mask == pwm_pins_mask;
+}
+
 void avr_registers_reset() {
     memset(&w2r_hil_spi0, 0, sizeof w2r_hil_spi0);
     memset(&w2r_hil_wdt, 0, sizeof w2r_hil_wdt);
     memset(w2r_hil_port, 0, sizeof w2r_hil_port);
     memset(w2r_hil_vport, 0, sizeof w2r_hil_vport);
+    timers_reset();
     usart_reset();
     // RSTFR is not cleared by a reset: it tells the firmware which one it was.
     for (int i = 0; i < HIL_PINS; ++i) {
@@ -95,7 +195,6 @@ void watchdog_reset() {
         Pin& p = W.pins[i];
         p.isr = nullptr;
         p.mode = -1;
-        p.pwm = -1;
         p.isr_mode = 0;
         p.out = false;
         p.pending = false;

@@ -52,6 +52,11 @@ int hil_init(const HilConfig* cfg) {
         W.pins[l.enc_a_pin].in = a;
         W.pins[l.enc_b_pin].in = b;
     }
+    if (!timer_map_matches(c.pwm_pins_mask)) {
+        fail("the board's PWM pins (pwm_pins_mask 0x%llx) are not the pins of the ATmega4809 timer model",
+             static_cast<unsigned long long>(c.pwm_pins_mask));
+        return -1;
+    }
     W.drv_mask |= 1ULL << c.stby_pin;
     W.drv_dirty = true;
     W.pins[c.imu_int_pin].driven = true;

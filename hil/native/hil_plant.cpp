@@ -14,9 +14,10 @@ bool driver_level(int pin) {
 double pwm_duty(int pin) {
     const Pin& p = W.pins[pin];
     if (p.mode != OUTPUT) return 0.0;
-    if (p.pwm < 0) return p.out ? 1.0 : 0.0;
-    if (!((W.cfg.pwm_pins_mask >> pin) & 1)) return p.pwm >= 128 ? 1.0 : 0.0;
-    return p.pwm / 255.0;
+    // A timer's compare output overrides the pin's OUT level (hil_avr.cpp).
+    double d;
+    if (timer_duty(pin, &d, nullptr)) return d;
+    return p.out ? 1.0 : 0.0;
 }
 
 void plant_step(uint64_t t, double dt) {

@@ -40,13 +40,12 @@ namespace w2rhil {
 struct Pin {
     void (*isr)() = nullptr;
     int16_t mode = -1;       // -1: never configured (an input after reset)
-    int16_t pwm = -1;        // analogWrite value, -1 when digital
     int16_t isr_mode = 0;
     bool out = false;        // output latch (digitalWrite)
     bool driven = false;     // a model drives this pin as an input
     bool in = false;         // level driven by the model
     bool pending = false;    // edge seen while interrupts were disabled
-    uint8_t pad_[14];        // 32 bytes: pins[] indexes with a shift (hot path)
+    uint8_t pad_[16];        // 32 bytes: pins[] indexes with a shift (hot path)
 };
 static_assert(sizeof(Pin) == 32, "Pin is 32 bytes");
 
@@ -201,6 +200,14 @@ void port_input(int pin, bool level);
 void port_dispatch(int port);
 void port_run_pending();
 uint8_t rstfr_settle();
+// PWM timers (TCA0, TCB0..2): the duty a pin's enabled compare channel
+// drives (false: no channel drives it, the pin shows its OUT level); the
+// core's turnOffPWM (digitalWrite) and analogWrite on that model; whether
+// the board's PWM pins are the pins the timer map drives.
+bool timer_duty(int pin, double* duty, int* compare);
+void timer_output_off(int pin);
+bool timer_analog_write(int pin, int value);
+bool timer_map_matches(uint64_t pwm_pins_mask);
 void spi_hang();  // hil_spi.cpp: a transfer that never completes
 
 // Clock (hil_clock.cpp).

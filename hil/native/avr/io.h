@@ -13,6 +13,11 @@
 //   USART3                   the serial link (hil_usart.cpp): CTRLA / CTRLB
 //                            writes, TXDATAL writes and RXDATAL reads reach
 //                            the model, which raises the DRE / RXC vectors
+//   TCA0, TCB0..2            the PWM timers: a write marks the motor
+//                            driver's inputs for re-reading, and the
+//                            plant takes a PWM pin's duty from its
+//                            compare channel while that channel's output
+//                            is enabled (hil_avr.cpp timer_duty)
 //   PORTMUX, SIGROW          plain memory (route; oscillator error 0)
 #ifndef W2R_HIL_AVR_IO_H
 #define W2R_HIL_AVR_IO_H
@@ -87,6 +92,36 @@ typedef struct {
     volatile uint16_t BAUD;
 } USART_t;
 
+// A PWM timer register (TCA0 in single-slope mode, TCB0..2 in 8-bit PWM
+// mode, as the megaAVR core's init() sets them up): plain storage whose
+// writes tell the plant that a duty may have changed.
+void w2r_hil_timer_written(void);
+template <typename T>
+struct W2rHilTimerReg {
+    T v;
+    operator T() const { return v; }
+    W2rHilTimerReg& operator=(T w) {
+        v = w;
+        w2r_hil_timer_written();
+        return *this;
+    }
+    W2rHilTimerReg& operator|=(T w) { return *this = static_cast<T>(v | w); }
+    W2rHilTimerReg& operator&=(T w) { return *this = static_cast<T>(v & w); }
+};
+
+typedef struct {
+    W2rHilTimerReg<uint8_t> CTRLA, CTRLB;
+    W2rHilTimerReg<uint16_t> PER, CMP0BUF, CMP1BUF, CMP2BUF;
+} TCA_SINGLE_t;
+
+typedef struct {
+    TCA_SINGLE_t SINGLE;
+} TCA_t;
+
+typedef struct {
+    W2rHilTimerReg<uint8_t> CTRLA, CTRLB, CCMPL, CCMPH;
+} TCB_t;
+
 typedef struct {
     volatile uint8_t EVSYSROUTEA, CCLROUTEA, USARTROUTEA, TWISPIROUTEA, TCAROUTEA, TCBROUTEA;
 } PORTMUX_t;
@@ -127,6 +162,8 @@ extern PORT_t w2r_hil_port[W2R_HIL_PORTS];
 extern VPORT_t w2r_hil_vport[W2R_HIL_PORTS];
 extern USART_t w2r_hil_usart3;
 extern PORTMUX_t w2r_hil_portmux;
+extern TCA_t w2r_hil_tca0;
+extern TCB_t w2r_hil_tcb[3];
 extern SIGROW_t w2r_hil_sigrow;
 
 #define SPI0 (w2r_hil_spi0)
@@ -146,6 +183,10 @@ extern SIGROW_t w2r_hil_sigrow;
 #define VPORTF (w2r_hil_vport[5])
 #define USART3 (w2r_hil_usart3)
 #define PORTMUX (w2r_hil_portmux)
+#define TCA0 (w2r_hil_tca0)
+#define TCB0 (w2r_hil_tcb[0])
+#define TCB1 (w2r_hil_tcb[1])
+#define TCB2 (w2r_hil_tcb[2])
 #define SIGROW (w2r_hil_sigrow)
 
 #define PIN0_bm 0x01
@@ -198,6 +239,18 @@ extern SIGROW_t w2r_hil_sigrow;
 #define SPI_MODE_1_gc 0x01
 #define SPI_MODE_2_gc 0x02
 #define SPI_MODE_3_gc 0x03
+
+// TCA0.SINGLE.CTRLA / CTRLB, TCBn.CTRLA / CTRLB
+#define TCA_SINGLE_ENABLE_bm 0x01
+#define TCA_SINGLE_WGMODE_gm 0x07
+#define TCA_SINGLE_WGMODE_SINGLESLOPE_gc 0x03
+#define TCA_SINGLE_CMP0EN_bm 0x10
+#define TCA_SINGLE_CMP1EN_bm 0x20
+#define TCA_SINGLE_CMP2EN_bm 0x40
+#define TCB_ENABLE_bm 0x01
+#define TCB_CCMPEN_bm 0x10
+#define TCB_CNTMODE_gm 0x07
+#define TCB_CNTMODE_PWM8_gc 0x07
 
 // WDT.CTRLA: PERIOD in bits 3:0, cycles of the 1.024 kHz ULP clock
 #define WDT_PERIOD_gm 0x0F

@@ -24,7 +24,7 @@ namespace w2r {
 class Safety {
 public:
     // An encoder dithering on one edge of a stalled gear is not motion.
-    static const int32_t STALL_JITTER_COUNTS = 1;
+    static const int16_t STALL_JITTER_COUNTS = 1;
 
     Safety() : fault_(proto::FAULT_NONE) { clear(); }
 
@@ -34,14 +34,20 @@ public:
     bool trip(uint8_t f);
     void clear();
 
-    // Inner-loop rate (twice per tick), hence inline. True when this call
-    // latched a stall fault.
+    // Inner-loop rate (twice per tick), hence inline. Called once per leg at
+    // every inner tick; true when this call latched a stall fault.
     //
     // Saturated time is summed until the encoder moves, not reset when the
     // duty drops: a dead encoder on a leg that saturates only briefly per
     // cycle (the rear leg opens for ~0.4 s in S3, less than cfg::STALL_US,
     // then reads "at target" when the gait closes it again) must still trip.
-    bool check_stall(uint8_t leg, uint32_t now_us, int16_t duty, int16_t limit, int32_t counts) {
+    //
+    // Time is counted in inner ticks (16-bit counters: the watch was the
+    // dearest part of the tick after the PIDs with 32-bit microsecond
+    // stamps): STALL_TICKS / EFFORT_TICKS are cfg::STALL_US /
+    // cfg::STALL_EFFORT_US at the nominal period, and a late tick counts
+    // once, as the PID's integral does (the scheduler counts the overrun).
+    bool check_stall(uint8_t leg, int16_t duty, int16_t limit, int32_t counts) {
         Watch& w = watch_[leg];
         // A zero limit (a parameter set to 0) is "motor off", never saturation.
         // Ticks below the effort threshold (most of them) stop here: motion
@@ -53,25 +59,34 @@ public:
             w.pushing = false;
             return false;
         }
-        int32_t moved = counts - w.ref_counts;
+        const bool sat = duty >= limit || duty <= -limit;
+        // 16 bits of the count: a leg's travel is a few thousand counts, so
+        // the difference since the last motion never wraps.
+        const uint16_t c16 = (uint16_t)counts;
+        const int16_t moved = (int16_t)(uint16_t)(c16 - w.ref_counts);
         if (moved > STALL_JITTER_COUNTS || moved < -STALL_JITTER_COUNTS) {
-            w.ref_counts = counts;
-            w.stalled_us = 0;
-            w.on = duty >= limit || duty <= -limit;
+            w.ref_counts = c16;
+            w.stalled_ticks = 0;
+            w.push_ticks = 0;
+            w.on = sat;
             w.pushing = true;
-            w.last_us = w.push_since_us = now_us;
             return false;
         }
+        // Ticks of this push so far (the first pushing tick starts it at 0).
+        bool stalled = false;
         if (!w.pushing) {
             w.pushing = true;
-            w.push_since_us = now_us;
+            w.push_ticks = 0;
+        } else if (++w.push_ticks >= EFFORT_TICKS) {
+            w.push_ticks = EFFORT_TICKS;  // held: the fault latches once, the count must not wrap
+            stalled = true;
         }
-        bool stalled = now_us - w.push_since_us >= cfg::STALL_EFFORT_US;
-        if (duty >= limit || duty <= -limit) {
-            if (w.on) w.stalled_us += now_us - w.last_us;
+        if (sat) {
+            if (w.on && ++w.stalled_ticks >= STALL_TICKS) {
+                w.stalled_ticks = STALL_TICKS;
+                stalled = true;
+            }
             w.on = true;
-            w.last_us = now_us;
-            stalled = stalled || w.stalled_us >= cfg::STALL_US;
         } else {
             w.on = false;
         }
@@ -86,13 +101,22 @@ public:
     }
 
 private:
+    // The spec's limits (safety.stall_s, stall_effort_s <= 10 s, inner_hz
+    // <= 4 kHz) in inner ticks: at most 40,000, so 16 bits hold them.
+    static const uint32_t STALL_TICKS_32 = (cfg::STALL_US + cfg::INNER_PERIOD_US / 2) / cfg::INNER_PERIOD_US;
+    static const uint32_t EFFORT_TICKS_32 = (cfg::STALL_EFFORT_US + cfg::INNER_PERIOD_US / 2) / cfg::INNER_PERIOD_US;
+    static_assert(STALL_TICKS_32 >= 1 && STALL_TICKS_32 < 0xFFFFu, "safety.stall_s in inner ticks must fit 16 bits");
+    static_assert(EFFORT_TICKS_32 >= 1 && EFFORT_TICKS_32 < 0xFFFFu,
+                  "safety.stall_effort_s in inner ticks must fit 16 bits");
+    static const uint16_t STALL_TICKS = (uint16_t)STALL_TICKS_32;
+    static const uint16_t EFFORT_TICKS = (uint16_t)EFFORT_TICKS_32;
+
     struct Watch {
-        bool on;              // saturated at the previous check
-        uint32_t last_us;     // time of the previous saturated check
-        uint32_t stalled_us;  // saturated time since the encoder last moved
-        int32_t ref_counts;   // where the encoder last moved to
-        bool pushing;         // |duty| >= the effort threshold at the previous check
-        uint32_t push_since_us;  // start of the current push without motion
+        bool on;                 // saturated at the previous check
+        bool pushing;            // |duty| >= the effort threshold at the previous check
+        uint16_t stalled_ticks;  // saturated ticks since the encoder last moved
+        uint16_t push_ticks;     // ticks of the current push without motion
+        uint16_t ref_counts;     // where the encoder last moved to (low 16 bits)
     };
     Watch watch_[cfg::LEG_COUNT];
     uint8_t fault_;
