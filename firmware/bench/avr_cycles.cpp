@@ -39,13 +39,14 @@ public:
         // Sections are timed with interrupts off; keep them off.
         if (!timing) interrupts();
     }
-    // As main.cpp on the megaAVR: chip select only (SPI0 is set once); pin
-    // 14 stands in for pin 30 (pins 10..13 carry the encoder lines here).
+    // As main.cpp on the megaAVR: chip select only (SPI0 is set once), one
+    // store to the port; pin 14 = PC0 stands in for pin 30 = PB3 (pins
+    // 10..13 carry the encoder lines here).
     void imu_select() override {
-        digitalWrite(14, LOW);
+        PORTC &= (uint8_t)~_BV(0);
         first_ = true;
     }
-    void imu_deselect() override { digitalWrite(14, HIGH); }
+    void imu_deselect() override { PORTC |= _BV(0); }
     uint8_t spi_transfer(uint8_t out) override {
         // simavr takes ~100 us per SPI byte whatever the clock, so the bus
         // time is not simulated: bytes are counted and the script adds

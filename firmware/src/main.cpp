@@ -85,8 +85,12 @@ public:
     void irq_disable() override { noInterrupts(); }
     void irq_enable() override { interrupts(); }
 #ifdef ARDUINO_ARCH_MEGAAVR
-    void imu_select() override { digitalWrite(w2r::cfg::IMU_CS_PIN, LOW); }
-    void imu_deselect() override { digitalWrite(w2r::cfg::IMU_CS_PIN, HIGH); }
+    // The IMU's chip select is pin 30 = PB3 (variants/uno2018/pins_arduino.h):
+    // one OUTCLR / OUTSET store (atomic, no read-modify-write) instead of
+    // digitalWrite's table lookups, twice per bus transaction.
+    static_assert(w2r::cfg::IMU_CS_PIN == 30, "the UNO WiFi Rev2's IMU chip select is pin 30, PB3");
+    void imu_select() override { PORTB.OUTCLR = PIN3_bm; }
+    void imu_deselect() override { PORTB.OUTSET = PIN3_bm; }
 #else
     void imu_select() override {
         SPI.beginTransaction(SPISettings(w2r::cfg::IMU_SPI_HZ, MSBFIRST, SPI_MODE0));

@@ -34,6 +34,7 @@
 #define W2R_USART_H
 
 #include <Arduino.h>
+#include <string.h>
 #include <avr/interrupt.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -111,12 +112,17 @@ inline void write(const uint8_t* data, uint8_t len) {
     uint8_t free = room();
     if (len > free) len = free;
     if (len == 0) return;
+    // At most two block copies (up to the ring's end, then from its start):
+    // memcpy moves a byte in ~7 cycles, the indexed loop with its wrap mask
+    // took ~17 (a telemetry frame is 63 bytes, 100 times a second).
     uint8_t h = ring.tx_head;
-    for (uint8_t i = 0; i < len; ++i) {
-        ring.tx[h] = data[i];
-        h = (uint8_t)((h + 1) & MASK);
-    }
-    ring.tx_head = h;
+    uint8_t first = (uint8_t)(RING - h);
+    if (first > len) first = len;
+    memcpy(&ring.tx[h], data, first);
+    if (first < len) memcpy(&ring.tx[0], data + first, (uint8_t)(len - first));
+    // The bytes are in the ring before the interrupt can see the new head.
+    __asm__ __volatile__("" ::: "memory");
+    ring.tx_head = (uint8_t)((h + len) & MASK);
     // Read-modify-write from loop(): the DRE interrupt may clear DREIE in
     // between (ring drained), and this sets it again; the interrupt then
     // finds the ring empty and clears it once more.

@@ -10,12 +10,10 @@ void pinMode(uint8_t pin, uint8_t mode) {
     if ((W.drv_mask >> pin) & 1) W.drv_dirty = true;
 }
 
-void digitalWrite(uint8_t pin, uint8_t value) {
-    shim_call();
-    if (!valid_pin(pin)) return;
-    Pin& p = W.pins[pin];
-    p.out = value != LOW;
-    timer_output_off(pin);  // as the core's turnOffPWM: the pin shows OUT again
+namespace w2rhil {
+// A pin's OUT latch was written (digitalWrite, or PORTx.OUTSET / OUTCLR).
+void pin_out_changed(int pin) {
+    const Pin& p = W.pins[pin];
     if ((W.drv_mask >> pin) & 1) W.drv_dirty = true;
     if (pin == W.cfg.imu_cs_pin) {
         const bool low = p.mode == OUTPUT && !p.out;
@@ -23,6 +21,15 @@ void digitalWrite(uint8_t pin, uint8_t value) {
         if (!low && W.cs_low) W.imu.deselect();
         W.cs_low = low;
     }
+}
+}  // namespace w2rhil
+
+void digitalWrite(uint8_t pin, uint8_t value) {
+    shim_call();
+    if (!valid_pin(pin)) return;
+    W.pins[pin].out = value != LOW;
+    timer_output_off(pin);  // as the core's turnOffPWM: the pin shows OUT again
+    pin_out_changed(pin);
 }
 
 int digitalRead(uint8_t pin) {

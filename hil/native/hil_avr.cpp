@@ -17,6 +17,20 @@ TCB_t w2r_hil_tcb[3];
 
 void w2r_hil_timer_written(void) { w2rhil::W.drv_dirty = true; }
 
+void w2r_hil_port_out(const void* reg, uint8_t mask, bool set) {
+    using w2rhil::W;
+    const char* base = reinterpret_cast<const char*>(w2r_hil_port);
+    const int port = static_cast<int>((reinterpret_cast<const char*>(reg) - base) / sizeof(PORT_t));
+    if (port < 0 || port >= W2R_HIL_PORTS) return;
+    PORT_t& p = w2r_hil_port[port];
+    p.OUT = static_cast<uint8_t>(set ? (p.OUT | mask) : (p.OUT & ~mask));
+    for (int i = 0; i < HIL_PINS; ++i) {
+        if (W.port_of[i] != port || !((mask >> W.bit_of[i]) & 1)) continue;
+        W.pins[i].out = set;
+        w2rhil::pin_out_changed(i);
+    }
+}
+
 // The vectors a firmware may define with ISR(PORTx_PORT_vect); weak, so an
 // undefined one is a null pointer and the port has no handler.
 extern "C" {

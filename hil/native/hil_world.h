@@ -166,6 +166,7 @@ void drive_input(int pin, bool level);  // a model changes the level on an input
 
 // The plant behind the driver pins and the encoder lines (hil_plant.cpp).
 bool driver_level(int pin);
+void pin_out_changed(int pin);  // hil_arduino.cpp
 double pwm_duty(int pin);
 void plant_step(uint64_t t, double dt);
 // The earliest time at or after `now` at which plant_step must run (the

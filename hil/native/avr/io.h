@@ -9,7 +9,8 @@
 //   WDT       hil_avr.cpp    period -> the watchdog model resets the firmware
 //   RSTCTRL   hil_avr.cpp    RSTFR holds the cause of the last reset
 //   PORTx / VPORTx           pin-change flags and input levels of the ports
-//                            that carry pins with a port ISR (hil_avr.cpp)
+//                            that carry pins with a port ISR (hil_avr.cpp);
+//                            OUTSET / OUTCLR writes drive the pins' levels
 //   USART3                   the serial link (hil_usart.cpp): CTRLA / CTRLB
 //                            writes, TXDATAL writes and RXDATAL reads reach
 //                            the model, which raises the DRE / RXC vectors
@@ -140,8 +141,26 @@ typedef struct {
     volatile uint8_t SWRR;
 } RSTCTRL_t;
 
+// PORTx.OUTSET / OUTCLR: a write sets / clears those OUT bits, and the pins
+// they drive change level for the models behind them (the IMU's chip
+// select, the motor driver's inputs; hil_avr.cpp).
+void w2r_hil_port_out(const void* reg, uint8_t mask, bool set);
+template <bool SET>
+struct W2rHilPortOut {
+    uint8_t written;
+    operator uint8_t() const { return 0; }  // reads as OUT on the chip; the firmware never reads it
+    W2rHilPortOut& operator=(uint8_t mask) {
+        written = mask;
+        w2r_hil_port_out(this, mask, SET);
+        return *this;
+    }
+};
+
 typedef struct {
-    volatile uint8_t DIR, DIRSET, DIRCLR, DIRTGL, OUT, OUTSET, OUTCLR, OUTTGL, IN;
+    volatile uint8_t DIR, DIRSET, DIRCLR, DIRTGL, OUT;
+    W2rHilPortOut<true> OUTSET;
+    W2rHilPortOut<false> OUTCLR;
+    volatile uint8_t OUTTGL, IN;
     W2rHilFlags INTFLAGS;
     volatile uint8_t PORTCTRL;
     volatile uint8_t reserved_[5];
