@@ -82,12 +82,18 @@ W2R_FOLD uint8_t b_port(uint8_t leg) { return proxy_port(cfg::ENC_B_PIN[leg]); }
 W2R_FOLD uint8_t a_mask(uint8_t leg) { return (uint8_t)(1u << proxy_bit(cfg::ENC_A_PIN[leg])); }
 W2R_FOLD uint8_t b_mask(uint8_t leg) { return (uint8_t)(1u << proxy_bit(cfg::ENC_B_PIN[leg])); }
 
+// Whether a proxy port (1 = B, 2 = C, 3 = D) carries an encoder line:
+// only those are read (each read is a volatile access the handler pays).
+W2R_FOLD bool proxy_enc_port(uint8_t p) {
+    return a_port(0) == p || b_port(0) == p || a_port(1) == p || b_port(1) == p;
+}
+
 struct Levels {
     uint8_t in[6];
     Levels() {
-        in[1] = PINB;
-        in[2] = PINC;
-        in[3] = PIND;
+        if (proxy_enc_port(1)) in[1] = PINB;
+        if (proxy_enc_port(2)) in[2] = PINC;
+        if (proxy_enc_port(3)) in[3] = PIND;
     }
 };
 

@@ -42,10 +42,10 @@ public:
     void setup();
     void loop();
 
-    void encoder_init(uint8_t leg, bool a, bool b) { enc_[leg].init(a, b, cfg::ENC_DECODING[leg]); }
+    void encoder_init(uint8_t leg, bool a, bool b) { enc_[leg].init(a, b); }
     void encoder_edge(uint8_t leg, bool a, bool b) { enc_[leg].edge(a, b); }
     // 2x / 1x decoding: channel A's interrupt fired, these are the levels now.
-    void encoder_a_edge(uint8_t leg, bool a, bool b) { enc_[leg].a_edge(a, b); }
+    void encoder_a_edge(uint8_t leg, bool a, bool b) { enc_[leg].a_edge(a, b, cfg::ENC_DECODING[leg] == 1); }
 
     // Pieces of loop(), for the benchmark and tests.
     void outer_step(uint32_t now_us, const ImuRaw& raw);

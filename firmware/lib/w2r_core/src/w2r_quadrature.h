@@ -29,13 +29,10 @@ namespace w2r {
 
 class Quadrature {
 public:
-    Quadrature() : raw_(0), errors_(0), last_(0), decoding_(4), base_(0), raw_base_(0) {}
+    Quadrature() : raw_(0), errors_(0), last_(0), base_(0), raw_base_(0) {}
 
     // Latch the current levels without counting (at start-up).
-    void init(bool a, bool b, uint8_t decoding = 4) {
-        last_ = code(a, b);
-        decoding_ = decoding;
-    }
+    void init(bool a, bool b) { last_ = code(a, b); }
 
     // ISR context; inlined into the port handlers, so the handler calls no
     // function and saves only the registers it uses.
@@ -55,8 +52,10 @@ public:
     // ISR context, 2x / 1x decoding: an edge of A (both edges, or rising
     // only for 1x; the interrupt configuration decides). 1x counts rising
     // edges only, so A is high by definition there: B alone gives the sense.
-    __attribute__((always_inline)) void a_edge(bool a, bool b) {
-        if (decoding_ == 1) a = true;
+    // rising_only is the leg's decoding == 1, a constant where the port
+    // handler is compiled for one leg (no load and test of a member per edge).
+    __attribute__((always_inline)) void a_edge(bool a, bool b, bool rising_only) {
+        if (rising_only) a = true;
         // An increment or a decrement of the loaded count, not the sum
         // with a +-1: fewer registers for the handler to save.
         uint16_t c = raw_;
@@ -113,7 +112,6 @@ private:
     volatile uint16_t raw_;  // the interrupt's count, modulo 2^16
     volatile uint16_t errors_;
     volatile uint8_t last_;
-    uint8_t decoding_;
     int32_t base_;       // loop context: the count at the last fold
     uint16_t raw_base_;  // raw_ at the last fold
 };
