@@ -49,8 +49,9 @@ inline int32_t mul_gain(const Pid::Gain& k, int16_t x) {
 
 Pid::Pid()
     : i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0),
-      prev_meas_(0), d_sum_(0), d_n_(1), d_idx_(0), lim_q12_(0), sat_q12_(-2048), e_cap_p_((int16_t)ERR_CAP), e_cap_i_((int16_t)ERR_CAP),
-      d_cap_((int16_t)ERR_CAP), last_err_(0), out_lim_(0), out_(0), primed_(false) {
+      prev_meas_(0), d_sum_(0), d_n_(1), d_idx_(0), primed_(false), lim_q12_(0), sat_q12_(-2048), e_cap_p_((int16_t)ERR_CAP), e_cap_i_((int16_t)ERR_CAP),
+      d_cap_((int16_t)ERR_CAP), last_err_(0), out_lim_(0), out_(0), neg_i_lim_q20_(0), neg_lim_q12_(0),
+      neg_sat_q12_(2048) {
     kp_.set(0);
     ki_.set(0);
     kd_.set(0);
@@ -83,9 +84,12 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     out_lim_ = (int16_t)(ol > cfg::DUTY_LIMIT_PWM ? cfg::DUTY_LIMIT_PWM : ol);
     lim_q12_ = (int32_t)out_lim_ * 4096L;
     sat_q12_ = lim_q12_ - 2048;
+    neg_lim_q12_ = -lim_q12_;
+    neg_sat_q12_ = -sat_q12_;
     float il = g.integral_limit * (float)cfg::PWM_MAX * 1048576.0f;
     i_lim_q20_ = il > 0 ? (il > 1.0e9f ? 1000000000L : round_to_i32(il)) : 0;  // headroom for i + step
     e_cap_i_ = cap_for(ki_q20(), i_lim_q20_ > 0 ? i_lim_q20_ : 1);
+    neg_i_lim_q20_ = -i_lim_q20_;
 
     min_counts_ = leg.min_counts;
     max_counts_ = leg.max_counts;
@@ -155,9 +159,9 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
         }
     } else if (di < 0) {
         int32_t i_next = i_q20_ + di;
-        if (i_next < -i_lim_q20_) i_next = -i_lim_q20_;
+        if (i_next < neg_i_lim_q20_) i_next = neg_i_lim_q20_;
         sum = base + (i_next >> 8);
-        if (sum >= -lim_q12_) {
+        if (sum >= neg_lim_q12_) {
             i_q20_ = i_next;
         } else {
             sum = base + (i_q20_ >> 8);
@@ -168,14 +172,16 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
 
     // out = clamp((sum + 2048) >> 12, +-out_lim), rounding to PWM steps;
     // inside the limits |sum| < 2^23, so the shift can go through int16.
+    int16_t out;
     if (sum >= sat_q12_) {
-        out_ = out_lim_;
-    } else if (sum < -sat_q12_) {
-        out_ = (int16_t)-out_lim_;
+        out = out_lim_;
+    } else if (sum < neg_sat_q12_) {
+        out = (int16_t)-out_lim_;
     } else {
-        out_ = (int16_t)((int16_t)((sum + 2048) >> 8) >> 4);
+        out = (int16_t)((int16_t)((sum + 2048) >> 8) >> 4);
     }
-    return out_;
+    out_ = out;
+    return out;
 }
 
 }  // namespace w2r

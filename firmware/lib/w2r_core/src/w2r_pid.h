@@ -93,6 +93,7 @@ private:
     int16_t d_hist_[cfg::PID_D_WINDOW_MAX];
     int16_t d_sum_;
     uint8_t d_n_, d_idx_;
+    bool primed_;  // here, not last: inside the AVR's 64-byte displacement reach
     // The output limit in Q12 (anti-windup test), and the same less half a
     // PWM step: update() decides saturation on the unrounded sum and only
     // rounds when the output is inside the limits.
@@ -101,7 +102,10 @@ private:
     int16_t last_err_;
     int16_t out_lim_;
     int16_t out_;
-    bool primed_;
+    // The negated limits, set with the limits in configure(): update()
+    // compares against both sides every tick, and negating an int32 is eight
+    // instructions on the AVR.
+    int32_t neg_i_lim_q20_, neg_lim_q12_, neg_sat_q12_;
 };
 
 }  // namespace w2r
