@@ -96,6 +96,8 @@ def parse(text: str) -> dict:
             res["spi_bytes"] = int(parts[2])
         elif parts[1] == "fault":
             res["fault"] = int(parts[2])
+        elif parts[1] == "mulcheck":
+            res["mulcheck"] = int(parts[2])
         elif parts[1] == "frame_bytes":
             res["frame_bytes"] = int(parts[2])
         elif parts[1] != "end":
@@ -103,6 +105,9 @@ def parse(text: str) -> dict:
             res["sections"][parts[1]] = {"n": n, "min": lo, "mean": mean, "max": hi}
     if "inner_hz" not in res or "outer_step" not in res["sections"]:
         fail(f"no results from simavr:\n{out[-2000:]}")
+    if res.get("mulcheck"):
+        fail(f"the firmware's 16x16->32 multiplies (w2r_units.h) disagree with gcc's on {res['mulcheck']} "
+             "operand pairs on the AVR: figures are not representative")
     if res.get("fault"):
         fail(f"the controller faulted during the benchmark (fault {res['fault']}): figures are not representative")
     return res

@@ -8,15 +8,72 @@
 
 namespace w2r {
 
-// 16x16->32 products: a few MULs in a small libgcc routine on AVR, where
-// a 32x32 product (__mulsi3) costs twice that and ties up twice the
-// registers. Signed x signed, signed x unsigned, unsigned x unsigned.
-// Out of line (w2r_units.cpp) on purpose: inlined, gcc folds an operand
-// like (int16_t)(x >> 16) back into the 32-bit x >> 16 and then calls the
-// 32x32 multiply after all; a call boundary keeps the operands 16-bit.
-int32_t mul_ss(int16_t a, int16_t b);
-int32_t mul_su(int16_t a, uint16_t b);
-uint32_t mul_uu(uint16_t a, uint16_t b);
+// 16x16->32 products. Signed x signed, signed x unsigned, unsigned x
+// unsigned; the PID, the estimator and the unit conversions run on them.
+//
+// On the AVR, four MUL instructions inline (about 20 cycles): gcc's own
+// 16x16->32 is a call into libgcc that calls again (__usmulhisi3 ->
+// __umulhisi3, about 36 cycles with the calls), and an operand like
+// (int16_t)(x >> 16) may be folded back into 32 bits and sent to the 32x32
+// __mulsi3; the asm operands are 16-bit by construction. The product of the
+// unsigned bytes is corrected for a negative operand by subtracting the
+// other operand from the high word: with a = ua - 2^16 [a < 0],
+// a * b = ua * ub - 2^16 ([a < 0] ub + [b < 0] ua) mod 2^32, exact since
+// |a * b| <= 2^30. MUL leaves its product in r1:r0, so r1 (gcc's zero
+// register) is cleared again at the end. firmware/bench/avr_cycles.cpp
+// checks the three against the C products on the proxy (W2R mulcheck).
+// Elsewhere (native builds: HIL, tests) the plain C products.
+#if defined(__AVR__)
+#define W2R_MUL_UU_BODY                  \
+    "clr %[z]\n\t"                       \
+    "mul %A[a], %A[b]\n\t"               \
+    "movw %A[r], r0\n\t"                 \
+    "mul %B[a], %B[b]\n\t"               \
+    "movw %C[r], r0\n\t"                 \
+    "mul %B[a], %A[b]\n\t"               \
+    "add %B[r], r0\n\t"                  \
+    "adc %C[r], r1\n\t"                  \
+    "adc %D[r], %[z]\n\t"                \
+    "mul %A[a], %B[b]\n\t"               \
+    "add %B[r], r0\n\t"                  \
+    "adc %C[r], r1\n\t"                  \
+    "adc %D[r], %[z]\n\t"                \
+    "clr r1\n\t"
+// Subtract x from the high word when the sign bit of y is set.
+#define W2R_MUL_FIX(x, y, label)         \
+    "sbrs %B[" y "], 7\n\t"              \
+    "rjmp " label "f\n\t"                \
+    "sub %C[r], %A[" x "]\n\t"           \
+    "sbc %D[r], %B[" x "]\n\t"           \
+    label ":\n\t"
+
+inline uint32_t mul_uu(uint16_t a, uint16_t b) {
+    uint32_t r;
+    uint8_t z;
+    __asm__(W2R_MUL_UU_BODY : [r] "=&r"(r), [z] "=&r"(z) : [a] "r"(a), [b] "r"(b));
+    return r;
+}
+inline int32_t mul_su(int16_t a, uint16_t b) {
+    int32_t r;
+    uint8_t z;
+    __asm__(W2R_MUL_UU_BODY W2R_MUL_FIX("b", "a", "1") : [r] "=&r"(r), [z] "=&r"(z) : [a] "r"(a), [b] "r"(b));
+    return r;
+}
+inline int32_t mul_ss(int16_t a, int16_t b) {
+    int32_t r;
+    uint8_t z;
+    __asm__(W2R_MUL_UU_BODY W2R_MUL_FIX("b", "a", "1") W2R_MUL_FIX("a", "b", "2")
+            : [r] "=&r"(r), [z] "=&r"(z)
+            : [a] "r"(a), [b] "r"(b));
+    return r;
+}
+#undef W2R_MUL_UU_BODY
+#undef W2R_MUL_FIX
+#else
+inline int32_t mul_ss(int16_t a, int16_t b) { return (int32_t)a * (int32_t)b; }
+inline int32_t mul_su(int16_t a, uint16_t b) { return (int32_t)a * (int32_t)b; }
+inline uint32_t mul_uu(uint16_t a, uint16_t b) { return (uint32_t)a * (uint32_t)b; }
+#endif
 
 inline int32_t clamp_i32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }
 
