@@ -20,12 +20,12 @@ namespace w2r {
 // other operand from the high word: with a = ua - 2^16 [a < 0],
 // a * b = ua * ub - 2^16 ([a < 0] ub + [b < 0] ua) mod 2^32, exact since
 // |a * b| <= 2^30. MUL leaves its product in r1:r0, so r1 (gcc's zero
-// register) is cleared again at the end. firmware/bench/avr_cycles.cpp
+// register) is cleared after each use (CLR keeps the carry the ADC after
+// it takes). firmware/bench/avr_cycles.cpp
 // checks the three against the C products on the proxy (W2R mulcheck).
 // Elsewhere (native builds: HIL, tests) the plain C products.
 #if defined(__AVR__)
 #define W2R_MUL_UU_BODY                  \
-    "clr %[z]\n\t"                       \
     "mul %A[a], %A[b]\n\t"               \
     "movw %A[r], r0\n\t"                 \
     "mul %B[a], %B[b]\n\t"               \
@@ -33,12 +33,13 @@ namespace w2r {
     "mul %B[a], %A[b]\n\t"               \
     "add %B[r], r0\n\t"                  \
     "adc %C[r], r1\n\t"                  \
-    "adc %D[r], %[z]\n\t"                \
+    "clr r1\n\t"                         \
+    "adc %D[r], r1\n\t"                  \
     "mul %A[a], %B[b]\n\t"               \
     "add %B[r], r0\n\t"                  \
     "adc %C[r], r1\n\t"                  \
-    "adc %D[r], %[z]\n\t"                \
-    "clr r1\n\t"
+    "clr r1\n\t"                         \
+    "adc %D[r], r1\n\t"
 // Subtract x from the high word when the sign bit of y is set.
 #define W2R_MUL_FIX(x, y, label)         \
     "sbrs %B[" y "], 7\n\t"              \
@@ -49,21 +50,18 @@ namespace w2r {
 
 inline uint32_t mul_uu(uint16_t a, uint16_t b) {
     uint32_t r;
-    uint8_t z;
-    __asm__(W2R_MUL_UU_BODY : [r] "=&r"(r), [z] "=&r"(z) : [a] "r"(a), [b] "r"(b));
+    __asm__(W2R_MUL_UU_BODY : [r] "=&r"(r) : [a] "r"(a), [b] "r"(b));
     return r;
 }
 inline int32_t mul_su(int16_t a, uint16_t b) {
     int32_t r;
-    uint8_t z;
-    __asm__(W2R_MUL_UU_BODY W2R_MUL_FIX("b", "a", "1") : [r] "=&r"(r), [z] "=&r"(z) : [a] "r"(a), [b] "r"(b));
+    __asm__(W2R_MUL_UU_BODY W2R_MUL_FIX("b", "a", "1") : [r] "=&r"(r) : [a] "r"(a), [b] "r"(b));
     return r;
 }
 inline int32_t mul_ss(int16_t a, int16_t b) {
     int32_t r;
-    uint8_t z;
     __asm__(W2R_MUL_UU_BODY W2R_MUL_FIX("b", "a", "1") W2R_MUL_FIX("a", "b", "2")
-            : [r] "=&r"(r), [z] "=&r"(z)
+            : [r] "=&r"(r)
             : [a] "r"(a), [b] "r"(b));
     return r;
 }
