@@ -32,8 +32,8 @@ interrupts meanwhile, and checked against the 1 kHz tick.
 
 The IMU is paced by its INT1 data-ready line: the benchmark board models
 the line as the chip drives it (high while a routed XLDA/GDA flag is set;
-the burst read clears the flags) and charges a digitalRead of a plain 328P
-input for each read of it (main.cpp's pin 31 does not exist on the proxy).
+the burst read clears the flags) and charges a port read (PIND) for each
+read of it, as main.cpp reads pin 31 from VPORTC.IN on the megaAVR.
 "IMU read" is therefore line + STATUS + burst per sample. The idle loop()
 pass ("loop_pass": no sample, nothing due) is measured with the line low,
 after two untimed passes that run the tick and the frame which came due
@@ -193,7 +193,9 @@ one. Not counted: the receive interrupt (about as dear as the transmit one
 a byte), since the host sends a few bytes per command (and per heartbeat
 when safety.link_timeout_s is set), not a stream. SPI bus time is modelled
 (18 cycles a byte at 8 MHz), not simulated; the IMU's chip select and
-data-ready line go through digitalWrite / digitalRead as in main.cpp.
+data-ready line are single port accesses as in main.cpp (PORTB OUTCLR /
+OUTSET and VPORTC.IN there, PORTC / PIND here), and the motor PWM is
+written to the timer compare registers as main.cpp does (w2r_pwm.h).
 Figures are the proxy's, +-10 % or so for the interrupt parts on the real
 board."""
 

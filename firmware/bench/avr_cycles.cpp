@@ -76,11 +76,10 @@ public:
     }
     void pin_write(uint8_t pin, bool high) override { digitalWrite(pin, high ? HIGH : LOW); }
     bool pin_read(uint8_t pin) override {
-        // main.cpp's digitalRead(31) would run past the 328P's pin tables:
-        // the same call on pin 2 (a plain input, no timer, like PC7 on the
-        // megaAVR) stands in for its cost; the level is INT1 as the chip
-        // drives it (data-ready routed in INT1_CTRL and an unread sample).
-        bool level = digitalRead(2) == HIGH;
+        // main.cpp reads pin 31 (PC7) from VPORTC.IN on the megaAVR: a read
+        // of PIND (pin 2) stands in for its cost; the level is INT1 as the
+        // chip drives it (data-ready routed in INT1_CTRL and an unread sample).
+        bool level = (PIND & _BV(2)) != 0;
         if (pin != w2r::cfg::IMU_INT_PIN) return level;
         return (regs_[w2r::Lsm6ds3::REG_INT1_CTRL] & regs_[w2r::Lsm6ds3::REG_STATUS] & 0x03) != 0;
     }

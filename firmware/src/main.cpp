@@ -107,8 +107,18 @@ public:
         SPI.transfer(buf, n);
     }
     void pin_write(uint8_t pin, bool high) override { digitalWrite(pin, high ? HIGH : LOW); }
-    // IMU_INT_PIN: the LSM6DS3's INT1 (data-ready), polled every loop() pass.
+#ifdef ARDUINO_ARCH_MEGAAVR
+    // IMU_INT_PIN: the LSM6DS3's INT1 (data-ready), polled every loop() pass:
+    // pin 31 = PC7 (variants/uno2018/pins_arduino.h), one VPORTC.IN load
+    // instead of digitalRead's table lookups.
+    static_assert(w2r::cfg::IMU_INT_PIN == 31, "the UNO WiFi Rev2's IMU data-ready line is pin 31, PC7");
+    bool pin_read(uint8_t pin) override {
+        if (pin == w2r::cfg::IMU_INT_PIN) return (VPORTC.IN & PIN7_bm) != 0;
+        return digitalRead(pin) == HIGH;
+    }
+#else
     bool pin_read(uint8_t pin) override { return digitalRead(pin) == HIGH; }
+#endif
     void pwm_write(uint8_t pin, uint8_t duty) override { w2r::pwm::write(pin, duty); }
     // The project's USART driver (w2r_usart.h), not the core's Serial.
     int serial_read() override { return w2r::usart::read(); }

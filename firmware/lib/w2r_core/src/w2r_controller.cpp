@@ -55,7 +55,7 @@ void Controller::setup() {
     tx_.pump(b_);
 }
 
-void Controller::read_counts() {
+inline void Controller::read_counts() {
     // One critical section for both legs' 16-bit counters (this runs every
     // inner tick); the 32-bit counts are extended with interrupts on.
     // Written out per leg: as a loop, avr-gcc indexed and spilled.

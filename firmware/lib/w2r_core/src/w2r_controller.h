@@ -73,7 +73,7 @@ public:
 
 private:
     enum ProgramStatus { PROGRAM_WAITING = 0, PROGRAM_RUNNING = 1, PROGRAM_ENDED = 2 };
-    void read_counts();
+    inline __attribute__((always_inline)) void read_counts();
     void program_begin(uint32_t now_ms);
     void program_step(uint32_t now_ms);
     void check_link(uint32_t now_us);
