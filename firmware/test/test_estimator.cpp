@@ -208,6 +208,30 @@ static void rates_match_float() {
     printf("  omega_cdps exact for every reading (%d float-rounded ties differ by 1 cdps)\n", float_ties);
 }
 
+static void ddps_exact() {
+    // Telemetry's rate in 0.1 deg/s, for every gyro reading: the rate
+    // rounded half away from zero, exactly; the float formula it replaces
+    // (omega_dps() * 10 rounded) differs only at exact halves, by 1.
+    int wrong = 0, float_ties = 0;
+    for (int32_t g = -32768; g <= 32767; ++g) {
+        ImuRaw r = {{0, 0, 0}, {0, 0, 8000}};
+        r.gyro[cfg::MOUNT_PITCH_AXIS] = (int16_t)g;
+        Estimator e;
+        e.update(r);
+        long exact = llround((double)cfg::MOUNT_PITCH_SIGN * g * (double)cfg::GYRO_DPS_PER_LSB * 10.0);
+        if (e.omega_ddps() != exact) ++wrong;
+        long d = e.omega_ddps() - (long)round_to_i32(e.omega_dps() * 10.0f);
+        if (d != 0) {
+            ++float_ties;
+            CHECK(d == 1 || d == -1);
+            double v = (double)cfg::MOUNT_PITCH_SIGN * g * (double)cfg::GYRO_DPS_PER_LSB * 10.0;
+            CHECK_NEAR(fabs(v - trunc(v)), 0.5, 1e-6);
+        }
+    }
+    CHECK_EQ(wrong, 0);
+    printf("  omega_ddps exact for every reading (%d float-rounded halves differ by 1)\n", float_ties);
+}
+
 static void follows_float_reference() {
     double worst = 0;
     int32_t worst_cdeg = 0;
@@ -283,6 +307,7 @@ int main() {
     tau_changes_alpha();
     atan2_accuracy();
     rates_match_float();
+    ddps_exact();
     follows_float_reference();
     measured_interval();
     return test_report("estimator");

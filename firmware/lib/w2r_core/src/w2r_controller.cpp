@@ -264,7 +264,7 @@ void Controller::fill_telemetry(proto::Telemetry& m) {
     m.t_state_ms = ts > 0xFFFFu ? 0xFFFFu : (uint16_t)ts;
     m.theta_cdeg = sat_i16(est_.theta_cdeg());
     m.turns = est_.turns();
-    m.omega_ddps = sat_i16(round_to_i32(est_.omega_dps() * 10.0f));
+    m.omega_ddps = est_.omega_ddps();
     m.front_cdeg = sat_i16(counts_to_cdeg(counts_[cfg::LEG_FRONT], cfg::LEGS[cfg::LEG_FRONT].cdeg_per_count_q16));
     m.rear_cdeg = sat_i16(counts_to_cdeg(counts_[cfg::LEG_REAR], cfg::LEGS[cfg::LEG_REAR].cdeg_per_count_q16));
     m.front_target_cdeg =

@@ -119,6 +119,26 @@ float Estimator::omega_dps() const {
     return (float)((int32_t)cfg::MOUNT_PITCH_SIGN * gyro_lsb_) * cfg::GYRO_DPS_PER_LSB;
 }
 
+// Exactly: cdps_q8_ = C is the sensitivity x 25600 (an integer for the
+// datasheet's), so the rate is g * C / 2560 deci-dps. One 16x16 product,
+// then / 512 as a shift and / 5 as a multiply by 52429 / 2^18 (exact below
+// 2^16; x < 2^17 here, and 65536 + xl = 5 * 13107 + 1 + xl). The float
+// formula it replaces, (float)g * sensitivity * 10, cost ~550 cycles per
+// telemetry frame on the AVR and rounded exact halves either way.
+int16_t Estimator::omega_ddps() const {
+    const int16_t g = gyro_lsb_;
+    const uint16_t mag = (uint16_t)(g < 0 ? -(int32_t)g : g);
+    const uint32_t x = (mul_uu(mag, (uint16_t)cdps_q8_) + 1280UL) >> 9;  // |g| * C <= 32768 * 1792 < 2^26
+    const uint16_t xl = (uint16_t)x;
+    uint16_t q = (uint16_t)(mul_uu(xl, 52429u) >> 18);
+    if (x >> 16) {
+        if ((uint16_t)(xl - 5u * q) == 4u) ++q;
+        q = (uint16_t)(q + 13107u);
+    }
+    const bool neg = (g < 0) != (cfg::MOUNT_PITCH_SIGN < 0);
+    return neg ? (int16_t)-(int16_t)q : (int16_t)q;
+}
+
 int32_t Estimator::atan2_q16(int32_t y, int32_t x) {
     uint16_t ax = (uint16_t)(x < 0 ? -x : x);  // |int16| <= 32768 fits
     uint16_t ay = (uint16_t)(y < 0 ? -y : y);

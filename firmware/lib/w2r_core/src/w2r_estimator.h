@@ -59,6 +59,8 @@ public:
     // zero.
     int32_t theta_cdeg() const { return theta_cdeg_; }  // in (-18000, 18000]
     int32_t omega_cdps() const { return omega_cdps_; }
+    // The rate in 0.1 deg/s (telemetry), rounded half away from zero.
+    int16_t omega_ddps() const;
     int32_t theta_q16() const { return theta_q16_; }
 
     // The accelerometer's tilt through the spec's mounting, Q16 degrees in
