@@ -267,10 +267,8 @@ void Controller::fill_telemetry(proto::Telemetry& m) {
     m.omega_ddps = est_.omega_ddps();
     m.front_cdeg = sat_i16(counts_to_cdeg(counts_[cfg::LEG_FRONT], cfg::LEGS[cfg::LEG_FRONT].cdeg_per_count_q16));
     m.rear_cdeg = sat_i16(counts_to_cdeg(counts_[cfg::LEG_REAR], cfg::LEGS[cfg::LEG_REAR].cdeg_per_count_q16));
-    m.front_target_cdeg =
-        sat_i16(counts_to_cdeg(gait_.target(cfg::LEG_FRONT), cfg::LEGS[cfg::LEG_FRONT].cdeg_per_count_q16));
-    m.rear_target_cdeg =
-        sat_i16(counts_to_cdeg(gait_.target(cfg::LEG_REAR), cfg::LEGS[cfg::LEG_REAR].cdeg_per_count_q16));
+    m.front_target_cdeg = gait_.target_cdeg(cfg::LEG_FRONT);
+    m.rear_target_cdeg = gait_.target_cdeg(cfg::LEG_REAR);
     m.front_duty = motor_[cfg::LEG_FRONT].duty();
     m.rear_duty = motor_[cfg::LEG_REAR].duty();
     m.ax = raw_.accel[0];

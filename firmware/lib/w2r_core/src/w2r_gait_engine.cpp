@@ -7,9 +7,14 @@ void (*w2r_gait_trace)(uint32_t, const w2r::gait::Signals&, uint8_t, uint8_t) = 
 namespace w2r {
 
 GaitEngine::GaitEngine() : state_(gait::INITIAL_STATE), from_(gait::INITIAL_STATE), entry_ms_(0) {
-    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) target_[i] = 0;
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) set_target(i, 0);
     for (uint8_t i = 0; i < sizeof counters_ / sizeof counters_[0]; ++i) counters_[i] = 0;
     for (uint8_t i = 0; i < sizeof k_ / sizeof k_[0]; ++i) k_[i] = gait::K_DEFAULT[i];
+}
+
+void GaitEngine::set_target(uint8_t leg, int32_t counts) {
+    target_[leg] = counts;
+    target_cdeg_[leg] = sat_i16(counts_to_cdeg(counts, cfg::LEGS[leg].cdeg_per_count_q16));
 }
 
 void GaitEngine::start(uint32_t now_ms, const int32_t* counts) {
@@ -36,7 +41,7 @@ void GaitEngine::enter(uint8_t st, uint32_t now_ms, const int32_t* counts) {
         const cfg::LegCfg& L = cfg::LEGS[i];
         int32_t t = S.target_k[i] >= 0 ? k_[S.target_k[i]]
                     : S.target_counts[i] == gait::TARGET_HOLD ? (counts ? counts[i] : 0) : (int32_t)S.target_counts[i];
-        target_[i] = clamp_i32(t, L.min_counts, L.max_counts);
+        set_target(i, clamp_i32(t, L.min_counts, L.max_counts));
     }
 }
 
@@ -45,7 +50,7 @@ void GaitEngine::rehold(const int32_t* counts) {
     for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
         if (S.target_counts[i] != gait::TARGET_HOLD) continue;
         const cfg::LegCfg& L = cfg::LEGS[i];
-        target_[i] = clamp_i32(counts[i], L.min_counts, L.max_counts);
+        set_target(i, clamp_i32(counts[i], L.min_counts, L.max_counts));
     }
 }
 

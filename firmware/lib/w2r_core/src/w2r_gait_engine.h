@@ -74,6 +74,9 @@ public:
     uint8_t mode() const { return gait::STATES[state_].mode; }
     uint32_t entry_ms() const { return entry_ms_; }
     int32_t target(uint8_t leg) const { return target_[leg]; }
+    // The target in centidegrees, saturated to int16 (telemetry): converted
+    // when the target is set, not per frame.
+    int16_t target_cdeg(uint8_t leg) const { return target_cdeg_[leg]; }
     int16_t counter(uint8_t i) const { return counters_[i]; }
     const int16_t* counters() const { return counters_; }  // CounterId order
 
@@ -81,7 +84,10 @@ private:
     uint8_t state_;
     uint8_t from_;
     uint32_t entry_ms_;
+    void set_target(uint8_t leg, int32_t counts);
+
     int32_t target_[cfg::LEG_COUNT];
+    int16_t target_cdeg_[cfg::LEG_COUNT];
     int16_t counters_[gait::COUNTER_COUNT > 0 ? gait::COUNTER_COUNT : 1];
     int32_t k_[gait::K_COUNT > 0 ? gait::K_COUNT : 1];
 };
