@@ -38,8 +38,9 @@ const uint16_t CRC_TABLE[256] W2R_FLASH = {W2R_CRC64(0), W2R_CRC64(64), W2R_CRC6
 }  // namespace
 
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc) {
-    for (uint8_t i = 0; i < len; ++i) {
-        const uint8_t idx = (uint8_t)((uint8_t)(crc >> 8) ^ data[i]);
+    // Up to an end pointer: one compare a byte, no counter to keep.
+    for (const uint8_t* end = data + len; data != end; ++data) {
+        const uint8_t idx = (uint8_t)((uint8_t)(crc >> 8) ^ *data);
         crc = (uint16_t)((uint16_t)((uint8_t)crc) << 8) ^ w2r_flash_word(&CRC_TABLE[idx]);
     }
     return crc;

@@ -37,7 +37,7 @@ public:
     // duty in PWM steps, sign = opening direction; clamped to +-PWM_MAX.
     // Pins are written on change only: the inner loop calls this at 1 kHz
     // and mostly with the duty it had, so that test is inline.
-    void drive(Board& b, int16_t duty) {
+    __attribute__((always_inline)) void drive(Board& b, int16_t duty) {
         if (written_ && duty == last_) return;
         write(b, duty);
     }
