@@ -198,8 +198,9 @@ void Controller::inner_step(uint32_t now_us) {
     read_counts();
     // The IMU time-out is armed by the first sample; before it the chip's
     // gyroscope turn-on is allowed for as well (a chip that never delivers
-    // a sample still trips, that much later).
-    if (!safety_.faulted() && imu_.present() &&
+    // a sample still trips, that much later). The time test first: nearly
+    // every tick stops at it (check_imu repeats it with the allowance).
+    if (now_us - last_sample_us_ > cfg::IMU_TIMEOUT_US && !safety_.faulted() && imu_.present() &&
         safety_.check_imu(now_us, last_sample_us_, imu_seen_ ? 0 : Lsm6ds3::GYRO_TURN_ON_US)) {
         trip(proto::FAULT_IMU_TIMEOUT, now_us);
     }

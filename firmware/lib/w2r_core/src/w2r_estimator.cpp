@@ -25,18 +25,24 @@ inline int32_t round_shift8(int32_t v) { return v < 0 ? -((-v + 128L) >> 8) : (v
 
 // floor(num * 2^16 / den) for 0 <= num < den: 16 steps of restoring
 // division in 16 bits (libgcc's 32-bit division is ~600 cycles).
+// One step of the long division, written out twice per loop pass: half the
+// loop's counting and branching on the AVR (every IMU sample runs 16 steps).
+#define W2R_RATIO_STEP                 \
+    r = (uint16_t)(r << 1);            \
+    q = (uint16_t)(q << 1);            \
+    if (r >= den) {                    \
+        r = (uint16_t)(r - den);       \
+        q |= 1;                        \
+    }
 uint16_t ratio_q16(uint16_t num, uint16_t den) {
     uint16_t r = num, q = 0;  // r < den <= 32768, so r << 1 fits
-    for (uint8_t i = 0; i < 16; ++i) {
-        r = (uint16_t)(r << 1);
-        q = (uint16_t)(q << 1);
-        if (r >= den) {
-            r = (uint16_t)(r - den);
-            q |= 1;
-        }
+    for (uint8_t i = 0; i < 8; ++i) {
+        W2R_RATIO_STEP
+        W2R_RATIO_STEP
     }
     return q;
 }
+#undef W2R_RATIO_STEP
 
 // atan(t) in Q16 degrees for t in Q16 [0, 1): t * P(t^2), P a degree-4
 // polynomial (least-max-error fit of atan(t)/t in degrees) with Q9
@@ -176,7 +182,7 @@ void Estimator::update_step(const ImuRaw& raw, uint32_t step) {
     gyro_lsb_ = g;
     // omega in cdps, rounded half away from zero (symmetric, so the sign
     // can be applied last).
-    int32_t oc = round_shift8((int32_t)g * (int32_t)cdps_q8_);
+    int32_t oc = round_shift8(mul_ss(g, cdps_q8_));
     omega_cdps_ = cfg::MOUNT_PITCH_SIGN < 0 ? -oc : oc;
 
     if (!valid_) {
