@@ -32,6 +32,8 @@ namespace encports {
 #define W2R_FOLD inline __attribute__((always_inline))
 W2R_FOLD uint8_t a_port(uint8_t leg) { return cfg::ENC_A_PORT[leg]; }
 W2R_FOLD uint8_t b_port(uint8_t leg) { return cfg::ENC_B_PORT[leg]; }
+W2R_FOLD uint8_t a_bit(uint8_t leg) { return cfg::ENC_A_BIT[leg]; }
+W2R_FOLD uint8_t b_bit(uint8_t leg) { return cfg::ENC_B_BIT[leg]; }
 W2R_FOLD uint8_t a_mask(uint8_t leg) { return (uint8_t)(1u << cfg::ENC_A_BIT[leg]); }
 W2R_FOLD uint8_t b_mask(uint8_t leg) { return (uint8_t)(1u << cfg::ENC_B_BIT[leg]); }
 
@@ -79,6 +81,8 @@ W2R_FOLD uint8_t proxy_port(uint8_t pin) { return pin < 8 ? 3 : pin < 14 ? 1 : 2
 W2R_FOLD uint8_t proxy_bit(uint8_t pin) { return pin < 8 ? pin : pin < 14 ? pin - 8 : pin - 14; }
 W2R_FOLD uint8_t a_port(uint8_t leg) { return proxy_port(cfg::ENC_A_PIN[leg]); }
 W2R_FOLD uint8_t b_port(uint8_t leg) { return proxy_port(cfg::ENC_B_PIN[leg]); }
+W2R_FOLD uint8_t a_bit(uint8_t leg) { return proxy_bit(cfg::ENC_A_PIN[leg]); }
+W2R_FOLD uint8_t b_bit(uint8_t leg) { return proxy_bit(cfg::ENC_B_PIN[leg]); }
 W2R_FOLD uint8_t a_mask(uint8_t leg) { return (uint8_t)(1u << proxy_bit(cfg::ENC_A_PIN[leg])); }
 W2R_FOLD uint8_t b_mask(uint8_t leg) { return (uint8_t)(1u << proxy_bit(cfg::ENC_B_PIN[leg])); }
 
@@ -137,7 +141,17 @@ inline __attribute__((always_inline)) void sample_leg(Controller& c, const Level
     if (cfg::ENC_DECODING[LEG] == 4) {
         c.encoder_edge(LEG, a, b);
     } else if (a_port(LEG) == port && (flags & a_mask(LEG))) {
-        c.encoder_a_edge(LEG, a, b);
+        if (cfg::ENC_DECODING[LEG] == 2 && a_port(LEG) == b_port(LEG)) {
+            // Both lines on one port: A != B is A's bit of the port byte
+            // xor'ed with itself shifted by the distance to B's bit (no
+            // level becomes a byte of its own; one register fewer to save).
+            const uint8_t p = v.in[a_port(LEG)];
+            const uint8_t x = a_bit(LEG) >= b_bit(LEG) ? (uint8_t)(p ^ (uint8_t)(p << (a_bit(LEG) - b_bit(LEG))))
+                                                       : (uint8_t)(p ^ (uint8_t)(p >> (b_bit(LEG) - a_bit(LEG))));
+            c.encoder_a_step(LEG, (x & a_mask(LEG)) != 0);
+        } else {
+            c.encoder_a_edge(LEG, a, b);
+        }
     }
 }
 

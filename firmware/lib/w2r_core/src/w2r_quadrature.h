@@ -56,10 +56,16 @@ public:
     // handler is compiled for one leg (no load and test of a member per edge).
     __attribute__((always_inline)) void a_edge(bool a, bool b, bool rising_only) {
         if (rising_only) a = true;
+        a_step(a != b);
+    }
+    // The same with the sense already decided (forward: A differs from B
+    // just after A's edge); a handler with both lines on one port gets it
+    // from one xor of the port byte.
+    __attribute__((always_inline)) void a_step(bool forward) {
         // An increment or a decrement of the loaded count, not the sum
         // with a +-1: fewer registers for the handler to save.
         uint16_t c = raw_;
-        if (a != b) {
+        if (forward) {
             ++c;
         } else {
             --c;
