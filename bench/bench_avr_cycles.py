@@ -189,7 +189,12 @@ port handler reads VPORTx (single-cycle I/O there, PINx here). The proxy's
 one pin-change handler serves both legs (pins 10-13 are all PORTB on a
 328P); on the UNO WiFi Rev2 the front leg's channel A is PB1 and the rear's
 PE2, so each port handler decodes one leg: the figure here is the dearer
-one. Not counted: the receive interrupt (about as dear as the transmit one
+one. With 2x decoding a leg whose A and B lines share a port takes its sense
+from one xor of the port byte: both legs here (PORTB), the rear leg there
+(PE2 / PE1); the front leg's (PB1 / PE0) compares two extracted levels, a
+few cycles more, within what the proxy's second leg test costs here. The
+16x16->32 products are inline MULs (checked against gcc's on this chip:
+W2R mulcheck). Not counted: the receive interrupt (about as dear as the transmit one
 a byte), since the host sends a few bytes per command (and per heartbeat
 when safety.link_timeout_s is set), not a stream. SPI bus time is modelled
 (18 cycles a byte at 8 MHz), not simulated; the IMU's chip select and
