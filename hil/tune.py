@@ -329,6 +329,37 @@ def dask_setup(worker):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+# Dask's Client retries a refused connection until its timeout (10 s and
+# more). A scheduler that is up answers a TCP connect at once, so a plain
+# connect decides "unreachable" in this long at most; the Dask handshake
+# that follows gets the same time.
+SCHEDULER_TIMEOUT_S = 3.0
+
+
+def check_scheduler(address: str) -> None:
+    """A TuneError naming the address unless a TCP connection to the Dask
+    scheduler at `address` (tcp://HOST:PORT, tls://..., HOST:PORT) opens.
+    Other transports (inproc, ucx) are left to Dask."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+    what = f"--scheduler {address}: cannot reach the Dask scheduler"
+    try:
+        scheme, loc = parse_address(address)
+        if scheme not in ("tcp", "tls"):
+            return
+        host, port = parse_host_port(loc)
+    except (ValueError, TypeError):
+        raise TuneError(f"--scheduler {address}: not a Dask scheduler address (use tcp://HOST:PORT)") from None
+    try:
+        with socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT_S):
+            pass
+    except socket.timeout:
+        raise TuneError(f"{what} (no answer in {SCHEDULER_TIMEOUT_S:g} s)") from None
+    except OSError as e:
+        raise TuneError(f"{what} ({e.strerror or e})") from None
+
+
 class DaskRunner:
     """Trials on a Dask distributed cluster: a LocalCluster of `workers`
     single-threaded processes on loopback, or the scheduler at `address`."""
@@ -345,10 +376,16 @@ class DaskRunner:
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         self.cluster = None
         if address:
+            check_scheduler(address)
             try:
-                self.client = Client(address, timeout="10s")
+                self.client = Client(address, timeout=f"{SCHEDULER_TIMEOUT_S:g}s")
             except (OSError, TimeoutError) as e:
                 raise TuneError(f"--scheduler {address}: cannot reach the Dask scheduler ({e})") from None
+            except Exception as e:
+                # something listens there but does not speak Dask's protocol
+                # (garbage frame lengths end as a MemoryError, ...)
+                raise TuneError(f"--scheduler {address}: what answers there is not a Dask scheduler "
+                                f"({type(e).__name__})") from None
             info = self.client.scheduler_info()
             self.workers = max(1, sum(w.get("nthreads", 1) for w in info["workers"].values()))
         else:
@@ -565,6 +602,8 @@ def run_cli(args, out=None) -> int:
     with open(args.spec, encoding="utf-8") as fh:
         spec_text = fh.read()
 
+    if args.scheduler:
+        check_scheduler(args.scheduler)   # before the build: an unreachable address is said at once
     # One native build serves every trial: make it now, not in N workers at once.
     from . import build as hilbuild
     hilbuild.build("normal", spec=args.spec)

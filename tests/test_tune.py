@@ -108,6 +108,37 @@ def test_bad_input_is_one_sentence_exit_2_nothing_written(tmp_path, extra, fragm
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_listener_that_is_not_a_dask_scheduler_is_one_sentence_exit_2(tmp_path):
+    # something answers at the address (a web server, a stale port) but not
+    # in Dask's protocol: its bytes read as a frame length Dask cannot hold
+    import socket
+    import threading
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(4)
+    port = srv.getsockname()[1]
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            with c:
+                c.sendall(b"\xff" * 64)
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        r = tune(SPEC, *SMALL, "-o", tmp_path / "tuned.yaml", "--scheduler", f"tcp://127.0.0.1:{port}", timeout=120)
+    finally:
+        srv.close()
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"w2r-design: --scheduler tcp://127.0.0.1:{port}: "
+                                                   "what answers there is not a Dask scheduler"), r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_spec_error_is_reported_at_its_line(tmp_path, default_spec_text):
     spec = tmp_path / "gait.yaml"
     spec.write_text(default_spec_text.replace("  theta_S2: [-60, -10]", "  theta_S2: [-60, -40]"))

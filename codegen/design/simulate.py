@@ -406,6 +406,8 @@ class Plan:
         cands = prepare(self.text, self.name, legs, table, self.args.simulate_top)
         live = [c for c in cands if not c.skipped]
         workers = self.args.workers or (None if self.args.scheduler else (os.cpu_count() or 1))
+        if self.args.scheduler:
+            tune.check_scheduler(self.args.scheduler)    # before the builds: said at once
         hilbuild.build("normal", spec=self.args.spec)      # the spec's own build, before the workers start
         runner = (tune.LocalRunner() if (workers == 1 and not self.args.scheduler)
                   else tune.DaskRunner(workers, self.args.scheduler))
