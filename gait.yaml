@@ -149,12 +149,18 @@ constants:
 # What may vary at run time (firmware parameters, set over the link; see
 # w2r-design tune), and in what range. Ranges: thresholds within the rolling
 # quadrant they belong to, targets within the legs' travel, gains within a
-# factor of about 3 of the defaults.
+# factor of about 3 of the defaults. S1's targets may go past nominal to the
+# -10 deg stop (as R4's rear does); kd down to 0, the original sketches'
+# derivative (docs/twin.md: kd's one-count kicks are most of the holding
+# duty); output_limit not below safety.stall_effort 0.35, which must stay
+# under it (a lower value makes an invalid spec, not a gait).
 tunables:
   t_S1_rest: [0.3, 2.0]
   theta_S2: [-60, -10]
   theta_S3: [-150, -60]
   theta_S1: [-180, -120]
+  gaits.roll.states.S1.targets.front: [-10, 45]
+  gaits.roll.states.S1.targets.rear: [-10, 45]
   gaits.roll.states.S2.targets.front: [0, 45]
   gaits.roll.states.S2.targets.rear: [0, 45]
   gaits.roll.states.S3.targets.front: [0, 45]
@@ -164,8 +170,10 @@ tunables:
   pid.rear.kp: [0.05, 0.5]
   pid.front.ki: [0, 0.3]
   pid.rear.ki: [0, 0.3]
-  pid.front.output_limit: [0.2, 0.59]
-  pid.rear.output_limit: [0.2, 0.59]
+  pid.front.kd: [0, 0.02]
+  pid.rear.kd: [0, 0.02]
+  pid.front.output_limit: [0.36, 0.59]
+  pid.rear.output_limit: [0.36, 0.59]
   pid.front.integral_limit: [0, 0.2]
   pid.rear.integral_limit: [0, 0.2]
 

@@ -44,7 +44,8 @@ DEFAULT_DURATION_S = 8.0
 DEFAULT_MIN_SPEED = 0.05   # m/s: slower is "no progress" (about half a body length per 10 s)
 # The mode request goes out this long after power-up, when the parameters
 # (about 11 bytes each at the spec's baud) are long read back: the trial is
-# then the same run as the tuned spec's own firmware with `--mode roll@0.1`.
+# then the same run as the tuned spec's own firmware with `--mode roll@0.1`
+# (the firmware takes it once homing has finished; measured_rows).
 MODE_AT_S = 0.1
 
 
@@ -211,6 +212,24 @@ def _spec_here(spec_text: str, spec_name: str):
     return _SPECS[key]
 
 
+def measured_rows(columns, lines, gait: str) -> list:
+    """The telemetry rows eq. (4)-(5) and the speed are measured over: from
+    the first row in the gait's mode (the firmware took the request) to the
+    end. The paper sums eq. (4) "for the duration of a given experiment"
+    (Section V.D), a run that starts with the robot standing and includes
+    the 0.6 s of start-up before rolling (V.B, Fig. 6b); its robot had no
+    homing. Ours homes at power-up (about 0.7 s against the stops, issue
+    10), which the firmware finishes before it takes a walk or roll request:
+    that is calibration, not locomotion, so the window starts after it and
+    keeps the start-up. A run that never enters the mode keeps every row
+    from the request on (it fails as no progress)."""
+    mi = columns.index("mode")
+    for k, line in enumerate(lines):
+        if line.split(",")[mi] == gait:
+            return lines[k:]
+    return [line for line in lines if float(line.split(",", 1)[0]) >= MODE_AT_S - 1e-9]
+
+
 def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, duration_s: float) -> dict:
     """One twin run of the firmware with values set over the link."""
     from w2r.host import analyze, logfile
@@ -229,9 +248,7 @@ def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, durati
         # them; past about 19 of them the emulated link loses replies.
         raise TuneError(f"{e} ({len(settings)} tunables set at power-up; the emulated link lost a reply: "
                         "tune fewer of them with --tune)") from None
-    # Figures from the mode request on: before it the robot stands in STOP,
-    # and the parameter readbacks displace a few telemetry rows there.
-    kept = [line for line in result.lines if float(line.split(",", 1)[0]) >= MODE_AT_S - 1e-9]
+    kept = measured_rows(result.columns, result.lines, gait)
     fd, tmp = tempfile.mkstemp(suffix=".csv", prefix="w2r-trial-")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
