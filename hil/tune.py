@@ -244,10 +244,10 @@ def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, durati
     try:
         session.check_params(result, settings)
     except session.EmulationError as e:
-        # The values all go out at power-up, as `w2r-hil run --set` sends
-        # them; past about 19 of them the emulated link loses replies.
-        raise TuneError(f"{e} ({len(settings)} tunables set at power-up; the emulated link lost a reply: "
-                        "tune fewer of them with --tune)") from None
+        # The values go out at power-up, one at a time, as `w2r-hil run
+        # --set` sends them: a value refused or never read back is the spec's
+        # or the device's problem, not this trial's.
+        raise TuneError(f"{e} ({len(settings)} tunables set at power-up)") from None
     kept = measured_rows(result.columns, result.lines, gait)
     fd, tmp = tempfile.mkstemp(suffix=".csv", prefix="w2r-trial-")
     try:
@@ -426,9 +426,44 @@ class DaskRunner:
             raise
 
     def close(self):
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        """Shut the client and the cluster down whole, even on Ctrl-C: one
+        that lands here waits for the close to finish and is raised after
+        it. Cut short, the close was left to distributed's atexit hook,
+        which waited up to 10 s for the half-closed cluster."""
+        import signal
+        got = []
+        try:
+            old = signal.signal(signal.SIGINT, lambda *_: got.append(True))
+        except ValueError:          # not the main thread: nothing to hold
+            old = None
+        try:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+            global _DASK_USED
+            _DASK_USED = True
+        if got:
+            raise KeyboardInterrupt
+
+
+_DASK_USED = False
+
+
+def quiet_teardown() -> None:
+    """Once a command that ran Dask has decided and said its outcome: ignore
+    Ctrl-C for the rest of the process. Its teardown (distributed's and
+    multiprocessing's atexit hooks, then the interpreter's, which restores
+    SIGINT's default action before it frees the modules) takes a moment,
+    and a Ctrl-C there killed the process by the signal (exit -2) instead
+    of leaving the status the command had reported (0, 2 or 130). Only
+    after Dask: a process that did not start a cluster (a test calling the
+    CLI's main in-process) keeps its Ctrl-C."""
+    if _DASK_USED:
+        import signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def search(spec_path, dims, scenarios, gait, objective, trials, seed, runner, duration_s=DEFAULT_DURATION_S,

@@ -15,14 +15,21 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
-def analyze_from(spec, t0, duration, tmp_path):
+def analyze_from(spec, t0, duration, tmp_path, taken=False):
     """Run the twin on spec with roll requested at t0 s, then analyze the
-    rows from t0 on, as a tune trial scores them: the analyze result."""
+    rows from t0 on (taken: from the first row in roll mode, when the
+    firmware took the request after homing, as a tune trial scores them):
+    the analyze result."""
     run = tmp_path / "run.csv"
     r = hil("run", "--physics", "--gait", spec, "--mode", "roll@%g" % t0, "--duration", duration, "--csv", run)
     assert r.returncode == 0, r.stderr
     lines = run.read_text().splitlines()
     kept = [lines[0]] + [x for x in lines[1:] if float(x.split(",", 1)[0]) >= t0]
+    if taken:
+        mode = lines[0].split(",").index("mode")
+        first = next(i for i, x in enumerate(kept) if i and x.split(",")[mode] == "roll")
+        assert float(kept[first].split(",", 1)[0]) > t0 + 0.3, "homing should hold the request for a while"
+        kept = [kept[0]] + kept[first:]
     (tmp_path / "from_mode.csv").write_text("\n".join(kept) + "\n")
     a = subprocess.run([sys.executable, "-m", "w2r.host.cli", "analyze", str(tmp_path / "from_mode.csv"),
                         "--spec", str(spec)], capture_output=True, text=True, timeout=120)

@@ -106,7 +106,7 @@ def test_the_table_figures_are_what_the_twin_gives_for_the_written_spec(sim, tmp
     r, d, rows, _ = sim
     row = rows[2]
     path = d / f"designs-sim-design-{row['design_id']}-suggest.yaml"
-    a = analyze_from(path, 0.1, 3, tmp_path)
+    a = analyze_from(path, 0.1, 3, tmp_path, taken=True)
     # the same run: the same figure to the digits both print
     assert re.search(r"^speed +([-0-9.]+) m/s", a.stdout, re.M).group(1) == row["flat_speed_m_s"]
     assert re.search(r"^CoT eq\. \(5\) +(\S+)", a.stdout, re.M).group(1) == row["flat_cot_eq4"]

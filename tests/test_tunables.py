@@ -19,7 +19,8 @@ REC = os.path.join(ROOT, "hil", "recordings")
 
 
 SPEC = os.path.join(ROOT, "gait.yaml")
-K_NAMES = ["t_S1_rest", "theta_S2", "theta_S3", "theta_S1", "gaits.roll.states.S2.targets.front",
+K_NAMES = ["t_S1_rest", "theta_S2", "theta_S3", "theta_S1", "gaits.roll.states.S1.targets.front",
+           "gaits.roll.states.S1.targets.rear", "gaits.roll.states.S2.targets.front",
            "gaits.roll.states.S2.targets.rear", "gaits.roll.states.S3.targets.front",
            "gaits.roll.states.S3.targets.rear", "gaits.roll.states.R1.targets.rear"]
 
@@ -58,10 +59,10 @@ def test_guards_read_tunable_constants_from_the_k_table(tmodel, tspec):
     # S3 -> S1: the tunable early close, or the first version's fallback past -pi
     assert "return (s.theta_G < s.k[3]) || ((s.theta_G > 0L) && (s.theta_G < 15000L));" in tables
     cpd = [leg.counts_per_deg for leg in tmodel.legs]
-    targets = [int(round(25 * cpd[0])), 0, int(round(45 * cpd[0])), int(round(45 * cpd[1])), int(round(26 * cpd[1]))]
+    targets = [0, 0, int(round(25 * cpd[0])), 0, int(round(45 * cpd[0])), int(round(45 * cpd[1])), int(round(26 * cpd[1]))]
     assert [k["default"] for k in ctx["k"]] == [1000, -3000, -7500, -15500] + targets
     s2 = next(s for s in ctx["states"] if s["name"] == "S2")
-    assert s2["target_k"] == [4, 5]
+    assert s2["target_k"] == [6, 7]
     # untuned guards keep their literals
     assert "(s.theta_G < -2000L)" in tables
     assert "K_PARAM_FIRST = 11" in files["w2r_gait.h"]

@@ -84,8 +84,9 @@ def test_tuned_spec_runs_in_the_twin_with_the_reported_figures(local_run, tmp_pa
     assert m, r.stdout
     # The values built in as defaults behave exactly as the values set over
     # the link did: the trial asked for the mode at 0.1 s, after the
-    # readbacks, and took its figures from there on.
-    a = analyze_from(d / "tuned.yaml", 0.1, 5, tmp_path)
+    # readbacks, and took its figures from the firmware's taking it (after
+    # homing, as the paper's experiment had none) on.
+    a = analyze_from(d / "tuned.yaml", 0.1, 5, tmp_path, taken=True)
     speed = re.search(r"^speed +([-0-9.]+) m/s", a.stdout, re.M).group(1)
     cot = re.search(r"^CoT eq\. \(5\) +([0-9.]+)", a.stdout, re.M).group(1)
     assert f"{float(speed):.3f}" == m.group(1)
@@ -296,3 +297,28 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_nothing_written(tmp_path, v
     assert rc == 130, err
     assert err.strip() == "w2r-design: interrupted; nothing written", err
     assert list(out.iterdir()) == []
+
+
+def test_ctrl_c_while_the_local_cluster_closes_waits_for_the_close_then_interrupts(monkeypatch):
+    # The Ctrl-C lands at the start of the cluster's shutdown (raised from
+    # inside it, so the moment is exact): the shutdown still finishes, the
+    # workers are gone, and only then does the KeyboardInterrupt come (the
+    # CLI turns it into its one line and exit 130). Cut short, the cluster
+    # was left to distributed's atexit hook (10 s more) and a Ctrl-C in the
+    # teardown could kill the tool by the signal.
+    from w2r.hil import tune as tune_mod
+    monkeypatch.setattr(tune_mod, "_DASK_USED", False)   # this test process keeps its Ctrl-C
+    runner = tune_mod.DaskRunner(workers=1)
+    cluster = runner.cluster
+    close = cluster.close
+
+    def close_hit_by_ctrl_c(*a, **kw):
+        signal.raise_signal(signal.SIGINT)
+        return close(*a, **kw)
+
+    monkeypatch.setattr(cluster, "close", close_hit_by_ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        runner.close()
+    assert cluster.status.name == "closed"
+    assert runner.client.status == "closed"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -220,13 +220,18 @@ def _main(argv=None) -> int:
     verbs = {"contour": cmd_contour, "metrics": cmd_metrics, "search": cmd_search, "suggest": cmd_suggest,
              "tune": cmd_tune}
     try:
-        return verbs[args.verb](args)
-    except UserError as exc:
-        print(f"w2r-design: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("w2r-design: interrupted; nothing written", file=sys.stderr)
-        return 130
+        try:
+            return verbs[args.verb](args)
+        except UserError as exc:
+            print(f"w2r-design: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("w2r-design: interrupted; nothing written", file=sys.stderr)
+            return 130
+    finally:
+        # the outcome is said: a Ctrl-C in a Dask process's teardown changes it no more
+        if "w2r.hil.tune" in sys.modules:
+            sys.modules["w2r.hil.tune"].quiet_teardown()
 
 
 if __name__ == "__main__":
