@@ -14,8 +14,6 @@ share them.
 import array
 import ctypes
 import os
-import shutil
-import tempfile
 
 from . import build as hilbuild
 
@@ -249,9 +247,13 @@ def plant_params(model, plant=None):
 
 def config_from_spec(model, step_us=50, loop=False, plant=None, initial_deg=(0.0, 0.0)):
     """HilConfig for a validated w2r.codegen model (pins, rates, plant)."""
-    from w2r.codegen.board import BOARDS
+    from .specview import SpecView
     p = plant_params(model, plant)
-    board = BOARDS[model.robot.get("board", "uno_wifi_rev2")]
+    if isinstance(model, SpecView):
+        board = model.board
+    else:
+        from w2r.codegen.board import BOARDS
+        board = BOARDS[model.robot.get("board", "uno_wifi_rev2")]
     cfg = Config()
     cfg.size = ctypes.sizeof(Config)
     cfg.step_us = step_us
@@ -370,13 +372,7 @@ class Device:
     def __init__(self, recording, config, lib_path, physics=None, model=None):
         """recording: the IMU session to replay, or None with physics (a
         Physics; model: the spec it was built from) for the twin."""
-        self._tmpdir = tempfile.mkdtemp(prefix="w2r-hil-")
-        private = os.path.join(self._tmpdir, os.path.basename(lib_path))
-        shutil.copyfile(lib_path, private)
-        try:
-            self.lib = ctypes.CDLL(private, mode=os.RTLD_NOW | os.RTLD_LOCAL)
-        finally:
-            shutil.rmtree(self._tmpdir, ignore_errors=True)
+        self.lib = hilbuild.load_library(lib_path)
         _bind(self.lib)
         self.config = config
         self.recording = recording
