@@ -396,6 +396,8 @@ class Plan:
         self.scenarios, self.scenario_source = tune.resolve_scenarios(args.scenario, self.model, DEFAULT_SCENARIOS)
         stem = os.path.splitext(args.output)[0] + "-sim"
         self.csv, self.png, self.stem = stem + ".csv", stem + ".png", stem
+        if args.scheduler:
+            tune.check_scheduler(args.scheduler)    # before the search: an unreachable address is said at once
 
     def run(self, legs, table, out):
         """Simulate; returns the Outputs to commit (nothing is written here)."""
@@ -406,8 +408,6 @@ class Plan:
         cands = prepare(self.text, self.name, legs, table, self.args.simulate_top)
         live = [c for c in cands if not c.skipped]
         workers = self.args.workers or (None if self.args.scheduler else (os.cpu_count() or 1))
-        if self.args.scheduler:
-            tune.check_scheduler(self.args.scheduler)    # before the builds: said at once
         hilbuild.build("normal", spec=self.args.spec)      # the spec's own build, before the workers start
         runner = (tune.LocalRunner() if (workers == 1 and not self.args.scheduler)
                   else tune.DaskRunner(workers, self.args.scheduler))
