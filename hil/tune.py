@@ -349,7 +349,7 @@ def dask_setup(worker):
 # Dask's Client retries a refused connection until its timeout (10 s and
 # more). A scheduler that is up answers a TCP connect at once, so a plain
 # connect decides "unreachable" in this long at most; the Dask handshake
-# that follows gets the same time.
+# that follows keeps the 10 s it always had (a loaded remote scheduler).
 SCHEDULER_TIMEOUT_S = 3.0
 
 
@@ -395,7 +395,7 @@ class DaskRunner:
         if address:
             check_scheduler(address)
             try:
-                self.client = Client(address, timeout=f"{SCHEDULER_TIMEOUT_S:g}s")
+                self.client = Client(address, timeout="10s")
             except (OSError, TimeoutError) as e:
                 raise TuneError(f"--scheduler {address}: cannot reach the Dask scheduler ({e})") from None
             except Exception as e:
