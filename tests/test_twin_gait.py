@@ -131,6 +131,7 @@ def test_smaller_leg_range_shortens_the_walking_step(tmp_path_factory, default_t
     narrow = narrow.replace("front: 45", "front: 35").replace("rear: 45", "rear: 35")
     # the tunable targets' ranges must stay within the legs' travel too
     narrow = narrow.replace(": [0, 45]", ": [0, 35]").replace(": [5, 45]", ": [5, 35]")
+    narrow = narrow.replace(": [-10, 45]", ": [-10, 35]")     # S1's targets
     assert narrow.count("range_deg: [-10, 35]") == 2
 
     def per_cycle(run):
