@@ -223,7 +223,9 @@ def _blocks(f, name):
         except UnicodeDecodeError as e:
             line = lineno + len(_NEWLINE.findall(block[:e.start].decode("utf-8", "replace")))
             raise RecordingError("%s:%d: not a text file (%s)" % (name, line, e.reason)) from None
-        lines = _NEWLINE.split(text)
+        # str.split is several times faster than the pattern, and the same
+        # split when the block has no CR.
+        lines = text.split("\n") if "\r" not in text else _NEWLINE.split(text)
         if lines[-1] == "":
             lines.pop()
         if len(rest) > MAX_LINE:

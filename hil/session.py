@@ -10,6 +10,7 @@ import array
 import bisect
 import collections
 import errno
+import operator
 import os
 import random
 import select
@@ -286,14 +287,22 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
     nfields = len(TRUTH_FIELDS)
     no_truth = ",".join([""] * len(TRUTH_FIELDS))
     t_ms_at = rows.idx["t_ms"]
-    unpack = rows.struct.unpack_from
-    row_line = rows.line
+    homed_at = rows.idx.get("homed")
+    iter_unpack = rows.struct.iter_unpack
+    row_lines = rows.lines
     if twin:
         result.log = SummaryColumns(result.columns)
         collect = result.log.add
     fault_at, state_at = rows.idx["fault"], rows.idx["state"]
+    fault_of = operator.itemgetter(fault_at)
     fault_names = list(layout["faults"])
     last = {"fault": 0, "state": 0}
+    all_homed = (1 << len(LEGS)) - 1
+    # Telemetry frames come out of the decoder in bulk (their SEQs and
+    # payloads, FrameDecoder.feed's split), are unpacked in one call and
+    # formatted in one (RowMaker.lines): no Python object or call per frame
+    # besides its row. Every other frame is a Frame, in order.
+    tel_id = layout["messages"]["telemetry"]["id"]
 
     def truth_at(t_ms):
         x = (t_ms + 0.5) / 1000.0
@@ -310,23 +319,22 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
             truth.popleft()
         return cur[0]
 
-    def take(data):
-        if twin:
-            got = emu.dev.twin_truth()
-            if got is not None:
-                truth.append([got[0], got[1], 0])
-        batch = []
-        for frame in decoder.feed(data):
-            if frame.name == "telemetry":
-                line = row_line(frame.seq, frame.payload)
-                if not homed["ok"] and decoder.values(frame)["homed"] & 0x7F == (1 << len(LEGS)) - 1:
+    def telemetry(seqs, payloads):
+        values = list(iter_unpack(b"".join(payloads)))
+        batch = row_lines(seqs, values)
+        if not homed["ok"]:
+            for v in values:
+                if v[homed_at] & 0x7F == all_homed:
                     homed["ok"] = True
-                    result.homed_s = decoder.values(frame)["t_ms"] / 1000.0
-                v = unpack(frame.payload)
-                if twin:
-                    s = truth_at(v[t_ms_at])
-                    line += "," + (TRUTH_FMT % s if s is not None else no_truth)
-                batch.append(line)
+                    result.homed_s = v[t_ms_at] / 1000.0
+                    break
+        if twin:
+            for k, v in enumerate(values):
+                s = truth_at(v[t_ms_at])
+                batch[k] += "," + (TRUTH_FMT % s if s is not None else no_truth)
+        faults = list(map(fault_of, values))
+        if faults.count(last["fault"]) != len(faults):
+            for v in values:
                 if v[fault_at] != last["fault"]:
                     if v[fault_at]:
                         # the state it struck in: this row may already show the stop
@@ -334,7 +342,20 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
                                               _name(states, last["state"])))
                     last["fault"] = v[fault_at]
                 last["state"] = v[state_at]
-            elif frame.name == "event":
+        else:
+            last["state"] = values[-1][state_at]
+        return batch
+
+    def take(data):
+        if twin:
+            got = emu.dev.twin_truth()
+            if got is not None:
+                truth.append([got[0], got[1], 0])
+        seqs, payloads = [], []
+        frames = decoder.feed(data, split=(tel_id, seqs, payloads))
+        batch = telemetry(seqs, payloads) if seqs else None
+        for frame in frames:
+            if frame.name == "event":
                 v = decoder.values(frame)
                 result.transitions.append((v["t_ms"] / 1000.0, _name(states, v["from_state"]),
                                            _name(states, v["to_state"])))

@@ -148,9 +148,15 @@ class FrameDecoder:
         """Bytes held back waiting for the rest of a frame."""
         return len(self._tail)
 
-    def feed(self, data) -> list:
+    def feed(self, data, split=None) -> list:
         """Decode ``data`` (appended to what was held back); returns the list
-        of complete, checked frames in order."""
+        of complete, checked frames in order.
+
+        split: (message id, seqs, payloads): the frames of that message are
+        not returned but their SEQs and payloads appended to those two
+        lists, in order (a bulk consumer, e.g. struct.iter_unpack over the
+        payloads joined: no object per frame). Statistics count them as
+        frames all the same."""
         stats = self.stats
         stats.bytes += len(data)
         if self._tail:
@@ -168,6 +174,12 @@ class FrameDecoder:
         lost = 0
         crc_errors = 0
         used = 0          # bytes consumed by good frames
+        good = 0
+        if split is None:
+            split_type, split_seq, split_payload = -1, None, None   # no TYPE byte is -1
+        else:
+            split_type, seqs, payloads = split
+            split_seq, split_payload = seqs.append, payloads.append
         i = find(_SYNC_B)
         keep = n if i < 0 else i   # where the held-back tail starts
         while i >= 0:
@@ -191,8 +203,13 @@ class FrameDecoder:
             if seq != expect and expect is not None:
                 lost += (seq - expect) & 0xFF
             expect = (seq + 1) & 0xFF
-            # tuple.__new__ skips NamedTuple's Python-level __new__ (hot loop)
-            append(new(Frame, (names[typ], typ, seq, data[i + HEADER:end - 2])))
+            if typ == split_type:
+                split_seq(seq)
+                split_payload(data[i + HEADER:end - 2])
+            else:
+                # tuple.__new__ skips namedtuple's Python-level __new__ (hot loop)
+                append(new(Frame, (names[typ], typ, seq, data[i + HEADER:end - 2])))
+            good += 1
             used += end - i
             # Back-to-back frames are the normal case: test the byte after
             # this frame before scanning.
@@ -209,7 +226,7 @@ class FrameDecoder:
             keep = n - self._max
         self._tail = data[keep:]
         self._expect = expect
-        stats.frames += len(out)
+        stats.frames += good
         stats.lost += lost
         stats.crc_errors += crc_errors
         # Everything before the held-back tail that was not a good frame is

@@ -10,6 +10,7 @@ and no resolution is lost.
 from __future__ import annotations
 
 import math
+import operator
 import os
 import struct
 
@@ -42,6 +43,26 @@ def _names(table):
     return list(table)
 
 
+# Texts of combinations of the trailing integer columns kept (RowMaker).
+TAIL_TEXTS = 4096
+
+
+class _Memo(dict):
+    """A value -> its text, made by fn on first sight and kept while fewer
+    than cap are (then made every time: memory stays bounded)."""
+    __slots__ = ("fn", "cap")
+
+    def __init__(self, fn, cap):
+        super().__init__()
+        self.fn, self.cap = fn, cap
+
+    def __missing__(self, key):
+        text = self.fn(key)
+        if len(self) < self.cap:
+            self[key] = text
+        return text
+
+
 class RowMaker:
     """Turns telemetry payloads into lists of strings (one per column)."""
 
@@ -71,31 +92,62 @@ class RowMaker:
             "rear_target_cdeg", "front_duty", "rear_duty", "ax", "ay", "az", "gx", "gy", "gz", "req_mode",
             "t_state_ms", "omega_ddps", "turns", "fault", "max_loop_us", "overruns", "dropped", "rx_errors",
             "enc_errors"))
-        # One format string for a whole row: `line` is what the headless HIL
-        # run spends most of its Python time in (about 3x faster than
+        # One format string for a whole row: formatting is what the headless
+        # HIL run spends most of its Python time in (about 3x faster than
         # formatting and joining ~30 pieces); `row` stays for callers that
         # want the columns, and the tests hold the two equal.
+        n_head = 21   # t_ms .. fault: the columns before the plain integers
+        self._head = operator.itemgetter(*self._ix[:n_head])
+        self._tail = operator.itemgetter(*(self._ix[n_head:] + tuple(self.ctr_idx)))
+        # One format string for a whole row: formatting is what the headless
+        # HIL run spends most of its Python time in (about 3x faster than
+        # formatting and joining ~30 pieces); `row` stays for callers that
+        # want the columns, and the tests hold the two equal. The texts of
+        # fields with few values in any log are kept once made (a dict hit
+        # is several times cheaper than formatting a float): names, SEQ,
+        # turns, the legs' angles, targets and duties (bounded by the legs'
+        # range and the PWM's 8 bits), and the trailing integers (loop
+        # time, error counters, the spec's counters) as one text per
+        # combination. The sensor-driven ones (body angle and rate, IMU
+        # axes, times) take nearly every value of their range in a long
+        # log: a memo of them costs more in cache misses than it saves.
         af, gf = self.a_fmt, self.g_fmt
-        self._line_fmt = ",".join(
-            ["%.3f", "%d", "%s", "%s"] + ["%.2f"] * 5 + ["%.4f"] * 2 + [af] * 3 + [gf] * 3 +
-            ["%s", "%.3f", "%.1f", "%d", "%.2f", "%s"] + ["%d"] * 5 + ["%d"] * len(self.ctr_idx))
-        self._ctr = tuple(self.ctr_idx)
+        self._line_fmt = ",".join(["%.3f", "%s", "%s", "%s", "%.2f"] + ["%s"] * 6 + [af] * 3 + [gf] * 3
+                                  + ["%s", "%.3f", "%.1f", "%s", "%.2f", "%s", "%s"])
+        name = self._name
+        self._cdeg = _Memo(lambda x: "%.2f" % (x / 100), 1 << 16)
+        self._duty = _Memo(lambda x: "%.4f" % (x / 255), 1 << 16)
+        self._mode_t = _Memo(lambda i: name(self.modes, i), 1 << 16)
+        self._state_t = _Memo(lambda i: name(self.states, i), 1 << 16)
+        self._fault_t = _Memo(lambda i: name(self.faults, i), 1 << 16)
+        self._turns = _Memo(str, 1 << 16)
+        self._ints = _Memo(lambda k: ",".join(map(str, k)), TAIL_TEXTS)
+        self._seq = _Memo(str, 256)
 
     def line(self, seq: int, payload: bytes) -> str:
         """The row as one CSV line (no newline); equal to ",".join(row(...))."""
-        v = self.struct.unpack(payload)
-        (i_t, i_mode, i_state, i_theta, i_f, i_r, i_ft, i_rt, i_fd, i_rd, i_ax, i_ay, i_az, i_gx, i_gy, i_gz,
-         i_req, i_ts, i_om, i_turns, i_fault, i_loop, i_ovr, i_drop, i_rx, i_enc) = self._ix
-        a, g, name = self.a_lsb, self.g_lsb, self._name
-        theta, turns = v[i_theta], v[i_turns]
-        return self._line_fmt % ((
-            v[i_t] / 1000, seq, name(self.modes, v[i_mode]), name(self.states, v[i_state]),
-            theta / 100, v[i_f] / 100, v[i_r] / 100, v[i_ft] / 100, v[i_rt] / 100,
-            v[i_fd] / 255, v[i_rd] / 255,
-            v[i_ax] * a, v[i_ay] * a, v[i_az] * a, v[i_gx] * g, v[i_gy] * g, v[i_gz] * g,
-            name(self.modes, v[i_req]), v[i_ts] / 1000, v[i_om] / 10, turns, (theta - 36000 * turns) / 100,
-            name(self.faults, v[i_fault]), v[i_loop], v[i_ovr], v[i_drop], v[i_rx], v[i_enc])
-            + tuple(v[i] for i in self._ctr))
+        return self.lines((seq,), (self.struct.unpack(payload),))[0]
+
+    def lines(self, seqs, values) -> list:
+        """The rows of telemetry frames as CSV lines (no newlines): seqs[k]
+        and values[k] (the payload unpacked with self.struct, e.g. from
+        struct.iter_unpack over the payloads joined) of each frame. The
+        same text as line() frame by frame, without a call per frame."""
+        head, tail, fmt = self._head, self._tail, self._line_fmt
+        a, g = self.a_lsb, self.g_lsb
+        cdeg, duty, ints, seq_t = self._cdeg, self._duty, self._ints, self._seq
+        mode_t, state_t, fault_t, turns_t = self._mode_t, self._state_t, self._fault_t, self._turns
+        out = []
+        append = out.append
+        for seq, v in zip(seqs, values):
+            t, mode, state, theta, f, r, ft, rt, fd, rd, ax, ay, az, gx, gy, gz, req, ts, om, turns, fault = head(v)
+            append(fmt % (
+                t / 1000, seq_t[seq], mode_t[mode], state_t[state], theta / 100,
+                cdeg[f], cdeg[r], cdeg[ft], cdeg[rt], duty[fd], duty[rd],
+                ax * a, ay * a, az * a, gx * g, gy * g, gz * g,
+                mode_t[req], ts / 1000, om / 10, turns_t[turns], (theta - 36000 * turns) / 100,
+                fault_t[fault], ints[tail(v)]))
+        return out
 
     def _name(self, table, i):
         return table[i] if 0 <= i < len(table) else f"?{i}"
