@@ -213,9 +213,9 @@ def phases(args, tmpdir, whole_cpu=None):
     imports = _fresh_cpu("import w2r.hil.cli, w2r.hil.session, w2r.host.analyze", n) - bare
     t.append(("imports (w2r.hil.cli, session, device, host decoder, analyze)", imports))
     model_cpu = _fresh_cpu("import w2r.hil.cli, w2r.hil.session, w2r.host.analyze; from w2r.hil import session; "
-                           "session.load_model(%r)" % args.gait, n) - bare - imports
-    t.append(("spec load (cached model: unpickling imports w2r.codegen)", model_cpu))
-    model, spec = session.load_model(args.gait)
+                           "session.load_model(%r, view=True)" % args.gait, n) - bare - imports
+    t.append(("spec load (its plain-data view from the cache, hil/specview.py)", model_cpu))
+    model, spec = session.load_model(args.gait, view=True)
     ns = SimpleNamespace(friction=None, slope_deg=None, step=None, imu_noise=None, seed=1, loop=False, fault=[],
                          serial_noise=0.0, sanitize=False, self_test_sketch=False, physics=True)
 
