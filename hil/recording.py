@@ -14,6 +14,7 @@ import math
 import os
 import re
 import stat
+from itertools import repeat
 
 # numpy is imported where it is used (resampling, large files): `w2r-hil run`
 # on a short recording does not pay for it.
@@ -404,7 +405,7 @@ class _Parser:
 
     def _columns_numpy(self, lines, body):
         import numpy as np
-        if min(line.count(",") for line in lines) < self.width - 1:
+        if min(map(str.count, lines, repeat(","))) < self.width - 1:
             return None
         try:
             a = np.loadtxt(io.StringIO(body), delimiter=",", usecols=self.index, comments=None,

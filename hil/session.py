@@ -31,6 +31,7 @@ CHUNK_US = 100000       # virtual time between link polls in `run` (the output d
 BRIDGE_BYTES = 512      # host bytes the USB-serial bridge holds before the host must wait
                         # (about 44 ms of wire time at 115200 baud; the mEDBG's exact figure
                         # is not published: a bound of this order is what matters)
+QUIET_CHUNK_US = 5000000  # and once `run` has nothing left to send (about 500 telemetry rows, 32 kB)
 SERVE_CHUNK_US = 2000   # and in `serve` (keeps the pty latency ~2 ms x speed)
 PARAM_WAIT_US = 100000  # how long `run` waits for one --set value's readback (w2r-host set's
                         # default wait is longer, but a virtual device answers in a few ms)
@@ -410,6 +411,11 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
             k += 1
         while pending and pending[0][0] <= t_now and homed["ok"]:
             emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
+        if not pending and k == len(beats):
+            # Nothing left to send: when the link is read changes nothing
+            # (the device's output waits, unbounded, for the host), so it is
+            # read less often: fewer foreign calls and bigger batches.
+            mark = max(mark, min(end_us, t_now + QUIET_CHUNK_US))
         take(emu.advance(mark))
         t_now = mark
         if on_mark is not None:

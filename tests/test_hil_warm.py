@@ -214,3 +214,28 @@ def test_the_view_is_plain_data():
     import marshal
     data = specview.view_data(load_spec(SPEC))
     assert marshal.loads(marshal.dumps(data)) == data
+
+
+# -- polling once nothing is left to send
+
+
+@pytest.mark.parametrize("physics", [False, True])
+def test_reading_the_link_less_often_once_nothing_is_left_to_send_changes_no_byte(monkeypatch, physics):
+    from types import SimpleNamespace
+    view, _ = session.load_model(SPEC, view=True)
+    rec = None if physics else load(os.path.join(ROOT, "hil", "recordings", "walk_to_roll.csv"))
+
+    def once():
+        if physics:
+            ns = SimpleNamespace(friction=None, slope_deg=None, step=None, imu_noise=None, seed=1)
+            emu = session.Emulator(None, view, SPEC, physics=session.twin_physics(view, ns, True))
+            return session.replay(emu, [(0.0, "walk"), (1.5, "roll")], 4.0)
+        return session.replay(session.Emulator(rec, view, SPEC), rec.modes, rec.duration_s)
+
+    coarse = once()
+    monkeypatch.setattr(session, "QUIET_CHUNK_US", session.CHUNK_US)   # the fixed grid all the way
+    fine = once()
+    assert coarse.csv_text() == fine.csv_text() and coarse.rows > 0
+    assert coarse.transitions == fine.transitions and coarse.identify == fine.identify
+    assert (coarse.link.frames, coarse.link.lost, coarse.link.crc_errors) == \
+        (fine.link.frames, fine.link.lost, fine.link.crc_errors)
