@@ -70,13 +70,26 @@ class Recording:
 
     def buffers(self):
         """(t, values) as writable contiguous float64 buffers: N and N x 6."""
+        if self._t is None:
+            raise ValueError("%s: the samples were released (Recording.release)" % self.path)
         return self._t, self._v
+
+    def release(self):
+        """Drop the samples, keeping what describes the recording (length,
+        duration, modes): once the HIL library holds its copy, a one-hour
+        log's 40 MB need not be held twice."""
+        self._released = (len(self._t), self.duration_s)
+        self._t = self._v = None
 
     @property
     def duration_s(self):
+        if self._t is None:
+            return self._released[1]
         return float(self._t[-1] - self._t[0])
 
     def __len__(self):
+        if self._t is None:
+            return self._released[0]
         return len(self._t)
 
     def period_s(self):

@@ -321,18 +321,14 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
         return cur[0]
 
     def telemetry(seqs, payloads):
+        """The frames' values, and what they tell the run (homed, faults)."""
         values = list(iter_unpack(b"".join(payloads)))
-        batch = row_lines(seqs, values)
         if not homed["ok"]:
             for v in values:
                 if v[homed_at] & 0x7F == all_homed:
                     homed["ok"] = True
                     result.homed_s = v[t_ms_at] / 1000.0
                     break
-        if twin:
-            for k, v in enumerate(values):
-                s = truth_at(v[t_ms_at])
-                batch[k] += "," + (TRUTH_FMT % s if s is not None else no_truth)
         faults = list(map(fault_of, values))
         if faults.count(last["fault"]) != len(faults):
             for v in values:
@@ -345,7 +341,29 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
                 last["state"] = v[state_at]
         else:
             last["state"] = values[-1][state_at]
-        return batch
+        return values
+
+    def emit(seqs, values):
+        """The frames' rows, to the sink or the result."""
+        batch = row_lines(seqs, values)
+        if twin:
+            for k, v in enumerate(values):
+                s = truth_at(v[t_ms_at])
+                batch[k] += "," + (TRUTH_FMT % s if s is not None else no_truth)
+            collect(batch)
+        result.rows += len(batch)
+        if sink is None:
+            result.lines += batch
+        else:
+            batch.append("")
+            sink.write("\n".join(batch))
+
+    # A long streamed replay formats and writes its rows on a second thread
+    # (_Writer), while this one is in the emulation, which runs without the
+    # GIL: the two halves of the work overlap on a machine with two cores.
+    # One writer, in order: the same bytes. (The twin's rows take its ground
+    # truth as they are made, so a twin run stays on one thread.)
+    writer = _Writer(emit) if sink is not None and not twin and duration_s >= THREADED_MIN_S else None
 
     def take(data):
         if twin:
@@ -354,7 +372,12 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
                 truth.append([got[0], got[1], 0])
         seqs, payloads = [], []
         frames = decoder.feed(data, split=(tel_id, seqs, payloads))
-        batch = telemetry(seqs, payloads) if seqs else None
+        if seqs:
+            values = telemetry(seqs, payloads)
+            if writer is None:
+                emit(seqs, values)
+            else:
+                writer.put(seqs, values)
         for frame in frames:
             if frame.name == "event":
                 v = decoder.values(frame)
@@ -367,61 +390,101 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
                 names = {p["id"]: p["name"] for p in layout["params"]}
                 status = layout["ack_status"][v["status"]][0] if v["status"] < len(layout["ack_status"]) else "?"
                 result.params.append((names.get(v["param"], "?"), status, v["value"]))
-        if batch:
-            result.rows += len(batch)
-            if twin:
-                collect(batch)
-            if sink is None:
-                result.lines += batch
-            else:
-                batch.append("")
-                sink.write("\n".join(batch))
 
-    # Poll on a fixed grid and send each mode request at its own time, so
-    # the byte stream depends on nothing but the inputs.
-    pending = sorted((int(round(t * 1e6)), m) for t, m in schedule)
-    # A spec with a link watchdog stops a robot whose host goes quiet: this
-    # run is the host, so it sends heartbeats as `w2r-host monitor` does.
-    beats = []
-    if layout.get("link_timeout_s"):
-        # imported here: host.monitor pulls in the serial link and its client
-        from w2r.host.monitor import heartbeat_period
-        every = int(round(heartbeat_period(layout) * 1e6))
-        beats = list(range(every, end_us, every))
-    t_now = 0
-    # The firmware answers each set_param with a readback and drops a frame
-    # its transmit buffer has no room for, as the board does: so, like
-    # `w2r-host set`, send one value and wait for its readback before the
-    # next (polled every SERVE_CHUNK_US; a value never read back is left for
-    # check_params to report after PARAM_WAIT_US).
-    for pid, _, value in params:
-        emu.send(encoder.encode("set_param", pid, value))
-        want, waited = len(result.params) + 1, 0
-        while len(result.params) < want and waited < PARAM_WAIT_US and t_now < end_us:
-            t_next = min(t_now + SERVE_CHUNK_US, end_us)
-            take(emu.advance(t_next))
-            waited += t_next - t_now
-            t_now = t_next
-    k = 0
-    for mark in _marks(end_us, pending + [(t, None) for t in beats]):
-        if mark <= t_now:
-            continue
-        while k < len(beats) and beats[k] <= t_now:
-            emu.send(encoder.encode("heartbeat"))
-            k += 1
-        while pending and pending[0][0] <= t_now and homed["ok"]:
-            emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
-        if not pending and k == len(beats):
-            # Nothing left to send: when the link is read changes nothing
-            # (the device's output waits, unbounded, for the host), so it is
-            # read less often: fewer foreign calls and bigger batches.
-            mark = max(mark, min(end_us, t_now + QUIET_CHUNK_US))
-        take(emu.advance(mark))
-        t_now = mark
-        if on_mark is not None:
-            on_mark(mark)
+    try:
+        # Poll on a fixed grid and send each mode request at its own time, so
+        # the byte stream depends on nothing but the inputs.
+        pending = sorted((int(round(t * 1e6)), m) for t, m in schedule)
+        # A spec with a link watchdog stops a robot whose host goes quiet: this
+        # run is the host, so it sends heartbeats as `w2r-host monitor` does.
+        beats = []
+        if layout.get("link_timeout_s"):
+            # imported here: host.monitor pulls in the serial link and its client
+            from w2r.host.monitor import heartbeat_period
+            every = int(round(heartbeat_period(layout) * 1e6))
+            beats = list(range(every, end_us, every))
+        t_now = 0
+        # The firmware answers each set_param with a readback and drops a frame
+        # its transmit buffer has no room for, as the board does: so, like
+        # `w2r-host set`, send one value and wait for its readback before the
+        # next (polled every SERVE_CHUNK_US; a value never read back is left for
+        # check_params to report after PARAM_WAIT_US).
+        for pid, _, value in params:
+            emu.send(encoder.encode("set_param", pid, value))
+            want, waited = len(result.params) + 1, 0
+            while len(result.params) < want and waited < PARAM_WAIT_US and t_now < end_us:
+                t_next = min(t_now + SERVE_CHUNK_US, end_us)
+                take(emu.advance(t_next))
+                waited += t_next - t_now
+                t_now = t_next
+        k = 0
+        for mark in _marks(end_us, pending + [(t, None) for t in beats]):
+            if mark <= t_now:
+                continue
+            while k < len(beats) and beats[k] <= t_now:
+                emu.send(encoder.encode("heartbeat"))
+                k += 1
+            while pending and pending[0][0] <= t_now and homed["ok"]:
+                emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
+            if not pending and k == len(beats):
+                # Nothing left to send: when the link is read changes nothing
+                # (the device's output waits, unbounded, for the host), so it is
+                # read less often: fewer foreign calls and bigger batches.
+                mark = max(mark, min(end_us, t_now + QUIET_CHUNK_US))
+            take(emu.advance(mark))
+            t_now = mark
+            if on_mark is not None:
+                on_mark(mark)
+    finally:
+        if writer is not None:
+            writer.close()
     result.link = decoder.stats
     return result
+
+
+THREADED_MIN_S = 60.0   # robot seconds from which a streamed replay writes on a second thread
+
+
+class _Writer:
+    """Calls fn(*item) for each put(item), in order, on one thread of its
+    own. close() waits for the rest and raises what fn raised (put raises
+    it too, as soon as it is known); after an exception in the caller,
+    close() drops what is left, so nothing is written once the run failed."""
+
+    def __init__(self, fn):
+        import queue
+        import threading
+        self.fn, self.error, self.dropping = fn, None, False
+        # Bounded: a few batches ahead at most (memory stays flat).
+        self.q = queue.Queue(maxsize=4)
+        self.thread = threading.Thread(target=self._run, name="w2r-hil rows", daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while True:
+            item = self.q.get()
+            if item is None:
+                return
+            if self.error is None and not self.dropping:
+                try:
+                    self.fn(*item)
+                except BaseException as e:  # handed to the caller's thread
+                    self.error = e
+
+    def put(self, *item):
+        if self.error is not None:
+            raise self.error
+        self.q.put(item)
+
+    def close(self):
+        import sys as _sys
+        failing = _sys.exc_info()[0] is not None
+        if failing:
+            self.dropping = True
+        self.q.put(None)
+        self.thread.join()
+        if self.error is not None and not failing:
+            raise self.error
 
 
 # Ground truth in the CSV: 10 um, 0.001 deg, 0.1 mW (fixed decimals: the same
@@ -440,6 +503,8 @@ def run(args, recording, model, spec_path, out=None):
     else:
         schedule = sorted(args.mode) if args.mode else list(recording.modes)
         duration = args.duration if args.duration is not None else recording.duration_s
+        # The library has copied the samples; the command is done with them.
+        recording.release()
     settings = param_ids(emu.layout, getattr(args, "set", []))
     with AtomicCsv(args.csv) as sink:
         # Rows stream to a temporary file beside the target, renamed into

@@ -239,3 +239,47 @@ def test_reading_the_link_less_often_once_nothing_is_left_to_send_changes_no_byt
     assert coarse.transitions == fine.transitions and coarse.identify == fine.identify
     assert (coarse.link.frames, coarse.link.lost, coarse.link.crc_errors) == \
         (fine.link.frames, fine.link.lost, fine.link.crc_errors)
+
+
+# -- the rows of a long streamed replay are written on a second thread
+
+
+def test_rows_written_on_the_second_thread_are_the_in_memory_log(monkeypatch, tmp_path):
+    import threading
+    rec = load(os.path.join(ROOT, "hil", "recordings", "walk_to_roll.csv"))
+    view, _ = session.load_model(SPEC, view=True)
+    held = session.replay(session.Emulator(rec, view, SPEC), rec.modes, rec.duration_s)
+    monkeypatch.setattr(session, "THREADED_MIN_S", 0.0)
+    monkeypatch.setattr(session, "QUIET_CHUNK_US", 300000)   # many batches through the queue
+    seen = []
+    real = session._Writer._run
+    monkeypatch.setattr(session._Writer, "_run", lambda self: (seen.append(threading.current_thread().name),
+                                                              real(self)))
+    out = tmp_path / "out.csv"
+    with session.AtomicCsv(str(out)) as sink:
+        streamed = session.replay(session.Emulator(rec, view, SPEC), rec.modes, rec.duration_s, sink=sink)
+    assert seen == ["w2r-hil rows"]
+    assert out.read_text(encoding="utf-8") == held.csv_text()
+    assert streamed.rows == held.rows and streamed.transitions == held.transitions
+
+
+def test_a_write_error_on_the_second_thread_fails_the_run_and_leaves_no_file(monkeypatch, tmp_path):
+    rec = load(os.path.join(ROOT, "hil", "recordings", "walk_to_roll.csv"))
+    view, _ = session.load_model(SPEC, view=True)
+    monkeypatch.setattr(session, "THREADED_MIN_S", 0.0)
+    monkeypatch.setattr(session, "QUIET_CHUNK_US", 300000)
+    out = tmp_path / "out.csv"
+    calls = []
+
+    class Full(session.AtomicCsv):
+        def write(self, text):
+            calls.append(len(text))
+            if len(calls) > 3:
+                raise session.EmulationError("cannot write %s: No space left on device" % self.path)
+            super().write(text)
+
+    with pytest.raises(session.EmulationError, match="No space left on device"):
+        with Full(str(out)) as sink:
+            session.replay(session.Emulator(rec, view, SPEC), rec.modes, rec.duration_s, sink=sink)
+    assert not out.exists() and os.listdir(tmp_path) == []
+    assert len(calls) == 4, "nothing is written after the error"
