@@ -364,6 +364,7 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
     # One writer, in order: the same bytes. (The twin's rows take its ground
     # truth as they are made, so a twin run stays on one thread.)
     writer = _Writer(emit) if sink is not None and not twin and duration_s >= THREADED_MIN_S else None
+    done = False
 
     def take(data):
         if twin:
@@ -435,9 +436,10 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
             t_now = mark
             if on_mark is not None:
                 on_mark(mark)
+        done = True
     finally:
         if writer is not None:
-            writer.close()
+            writer.close(failing=not done)
     result.link = decoder.stats
     return result
 
@@ -448,8 +450,9 @@ THREADED_MIN_S = 60.0   # robot seconds from which a streamed replay writes on a
 class _Writer:
     """Calls fn(*item) for each put(item), in order, on one thread of its
     own. close() waits for the rest and raises what fn raised (put raises
-    it too, as soon as it is known); after an exception in the caller,
-    close() drops what is left, so nothing is written once the run failed."""
+    it too, as soon as it is known); close(failing=True), after an
+    exception in the caller, drops what is left: nothing is written once
+    the run failed."""
 
     def __init__(self, fn):
         import queue
@@ -476,9 +479,8 @@ class _Writer:
             raise self.error
         self.q.put(item)
 
-    def close(self):
-        import sys as _sys
-        failing = _sys.exc_info()[0] is not None
+    def close(self, failing=False):
+        """failing: the caller is unwinding an exception of its own."""
         if failing:
             self.dropping = True
         self.q.put(None)

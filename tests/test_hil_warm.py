@@ -283,3 +283,19 @@ def test_a_write_error_on_the_second_thread_fails_the_run_and_leaves_no_file(mon
             session.replay(session.Emulator(rec, view, SPEC), rec.modes, rec.duration_s, sink=sink)
     assert not out.exists() and os.listdir(tmp_path) == []
     assert len(calls) == 4, "nothing is written after the error"
+
+
+def test_a_threaded_replay_started_while_an_exception_is_handled_writes_every_row(monkeypatch, tmp_path):
+    # The writer drops what is queued only when the replay itself fails,
+    # not because its caller happens to be in an except block.
+    rec = load(os.path.join(ROOT, "hil", "recordings", "walk_to_roll.csv"))
+    view, _ = session.load_model(SPEC, view=True)
+    held = session.replay(session.Emulator(rec, view, SPEC), rec.modes, rec.duration_s)
+    monkeypatch.setattr(session, "THREADED_MIN_S", 0.0)
+    out = tmp_path / "out.csv"
+    try:
+        raise KeyError("handled")
+    except KeyError:
+        with session.AtomicCsv(str(out)) as sink:
+            session.replay(session.Emulator(rec, view, SPEC), rec.modes, rec.duration_s, sink=sink)
+    assert out.read_text(encoding="utf-8") == held.csv_text()
