@@ -14,6 +14,7 @@ import math
 import os
 import re
 import stat
+from itertools import repeat
 
 # numpy is imported where it is used (resampling, large files): `w2r-hil run`
 # on a short recording does not pay for it.
@@ -69,13 +70,26 @@ class Recording:
 
     def buffers(self):
         """(t, values) as writable contiguous float64 buffers: N and N x 6."""
+        if self._t is None:
+            raise ValueError("%s: the samples were released (Recording.release)" % self.path)
         return self._t, self._v
+
+    def release(self):
+        """Drop the samples, keeping what describes the recording (length,
+        duration, modes): once the HIL library holds its copy, a one-hour
+        log's 40 MB need not be held twice."""
+        self._released = (len(self._t), self.duration_s)
+        self._t = self._v = None
 
     @property
     def duration_s(self):
+        if self._t is None:
+            return self._released[1]
         return float(self._t[-1] - self._t[0])
 
     def __len__(self):
+        if self._t is None:
+            return self._released[0]
         return len(self._t)
 
     def period_s(self):
@@ -223,7 +237,9 @@ def _blocks(f, name):
         except UnicodeDecodeError as e:
             line = lineno + len(_NEWLINE.findall(block[:e.start].decode("utf-8", "replace")))
             raise RecordingError("%s:%d: not a text file (%s)" % (name, line, e.reason)) from None
-        lines = _NEWLINE.split(text)
+        # str.split is several times faster than the pattern, and the same
+        # split when the block has no CR.
+        lines = text.split("\n") if "\r" not in text else _NEWLINE.split(text)
         if lines[-1] == "":
             lines.pop()
         if len(rest) > MAX_LINE:
@@ -402,7 +418,7 @@ class _Parser:
 
     def _columns_numpy(self, lines, body):
         import numpy as np
-        if min(line.count(",") for line in lines) < self.width - 1:
+        if min(map(str.count, lines, repeat(","))) < self.width - 1:
             return None
         try:
             a = np.loadtxt(io.StringIO(body), delimiter=",", usecols=self.index, comments=None,
