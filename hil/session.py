@@ -667,8 +667,10 @@ def twin_summary(csv_path, model, spec_path, state, log=None):
     per_rev = r.get("s_per_revolution")
     per_cycle = r.get("s_per_walk_cycle")
     return "\n".join([
-        "twin: distance %.3f m in %.2f s: %.3f m/s, %.2f body lengths/s"
-        % (r.get("distance_m", 0.0), r["duration_s"], r.get("speed_m_s", 0.0), r.get("body_lengths_per_s", 0.0)),
+        "twin: from %.3f s (the first row in walk or roll mode, after homing): distance %.3f m in %.2f s: "
+        "%.3f m/s, %.2f body lengths/s"
+        % (r["measured_from_s"], r.get("distance_m", 0.0), r["duration_s"], r.get("speed_m_s", 0.0),
+           r.get("body_lengths_per_s", 0.0)),
         "twin: %.2f revolutions%s, %d walk cycles%s, %s recoveries"
         % (r["revolutions"], " (%.2f s each)" % per_rev if per_rev else "", r["walk_cycles"],
            " (%.2f s each)" % per_cycle if per_cycle else "", "?" if recoveries is None else recoveries),

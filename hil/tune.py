@@ -45,7 +45,8 @@ DEFAULT_MIN_SPEED = 0.05   # m/s: slower is "no progress" (about half a body len
 # The mode request goes out this long after power-up, when the parameters
 # (about 11 bytes each at the spec's baud) are long read back: the trial is
 # then the same run as the tuned spec's own firmware with `--mode roll@0.1`
-# (the firmware takes it once homing has finished; measured_rows).
+# (the firmware takes it once homing has finished; analyze measures
+# from there, host/analyze.py).
 MODE_AT_S = 0.1
 
 
@@ -212,24 +213,6 @@ def _spec_here(spec_text: str, spec_name: str):
     return _SPECS[key]
 
 
-def measured_rows(columns, lines, gait: str) -> list:
-    """The telemetry rows eq. (4)-(5) and the speed are measured over: from
-    the first row in the gait's mode (the firmware took the request) to the
-    end. The paper sums eq. (4) "for the duration of a given experiment"
-    (Section V.D), a run that starts with the robot standing and includes
-    the 0.6 s of start-up before rolling (V.B, Fig. 6b); its robot had no
-    homing. Ours homes at power-up (about 0.7 s against the stops, issue
-    10), which the firmware finishes before it takes a walk or roll request:
-    that is calibration, not locomotion, so the window starts after it and
-    keeps the start-up. A run that never enters the mode keeps every row
-    from the request on (it fails as no progress)."""
-    mi = columns.index("mode")
-    for k, line in enumerate(lines):
-        if line.split(",")[mi] == gait:
-            return lines[k:]
-    return [line for line in lines if float(line.split(",", 1)[0]) >= MODE_AT_S - 1e-9]
-
-
 def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, duration_s: float) -> dict:
     """One twin run of the firmware with values set over the link."""
     from w2r.host import analyze, logfile
@@ -248,11 +231,12 @@ def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, durati
         # --set` sends them: a value refused or never read back is the spec's
         # or the device's problem, not this trial's.
         raise TuneError(f"{e} ({len(settings)} tunables set at power-up)") from None
-    kept = measured_rows(result.columns, result.lines, gait)
     fd, tmp = tempfile.mkstemp(suffix=".csv", prefix="w2r-trial-")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(",".join(result.columns) + "\n" + "".join(line + "\n" for line in kept))
+            # analyze measures from the first row in the gait's mode:
+            # the firmware takes the request once homing has finished.
+            fh.write(",".join(result.columns) + "\n" + "".join(line + "\n" for line in result.lines))
         log = logfile.load(tmp)
         r = analyze.analyze_run(log, model)
     finally:

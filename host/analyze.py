@@ -20,6 +20,13 @@ A physics-twin log (`w2r-hil run --physics --csv`) carries ground truth
 CoT = E_P / (m g |D|) comes from E_P = integral of power_w dt (trapezoids
 over the same credited intervals), and revolutions come from
 world_pitch_deg. Logs without those columns are analysed as before.
+
+The experiment starts at the first row in walk or roll mode: the rows
+before it (the robot standing in stop, homing its legs at power-up) are
+reported and not measured. The paper sums eq. (4) over "a given
+experiment" (Section V.D), from the command on; its robot had no homing,
+and ours finishes homing before it takes a walk or roll request. A log
+that never leaves stop is measured whole.
 """
 from __future__ import annotations
 
@@ -62,7 +69,22 @@ def unwrapped(log) -> list:
     return out
 
 
+LOCOMOTION_MODES = ("walk", "roll")
+
+
+def experiment_start(modes) -> int:
+    """Index of the first row in a locomotion mode (0 when there is none)."""
+    for k, mode in enumerate(modes):
+        if mode in LOCOMOTION_MODES:
+            return k
+    return 0
+
+
 def analyze(log, robot: dict, walk_upright=None, walk_states=(), distance_m=None) -> dict:
+    all_rows = len(log)
+    k0 = experiment_start(log.cols["mode"])
+    start_s = log.cols["t_s"][k0] if all_rows else 0.0
+    log = log.tail(k0)
     t = log.cols["t_s"]
     n = len(t)
     states = log.cols["state"]
@@ -126,7 +148,9 @@ def analyze(log, robot: dict, walk_upright=None, walk_states=(), distance_m=None
               for k, name in fault_onsets(log)]
     out = {
         "log": log.path,
-        "rows": n,
+        "rows": all_rows,
+        "measured_from_s": start_s,
+        "rows_before_start": k0,
         "dropped_rows": getattr(log, "dropped", 0),
         "faults": faults,
         "segments": len(segments),
@@ -211,6 +235,9 @@ def _text(r: dict) -> str:
              f"sample period {r['sample_period_s'] * 1000:.1f} ms"]
     if r.get("dropped_rows"):
         lines.append(f"              {r['dropped_rows']} incomplete last row left out (the log was cut off mid-write)")
+    if r.get("rows_before_start"):
+        lines.append(f"measured from {r['measured_from_s']:.3f} s, the first row in walk or roll mode "
+                     f"({r['rows_before_start']} rows before it, standing or homing, not counted)")
     lines.append(f"duration      {r['duration_s']:.3f} s" +
                  (f" (+ {r['gaps']} gap(s), {r['gap_s']:.3f} s, not counted)" if r["gaps"] else ""))
     lines.append("time per mode " + ", ".join(f"{k} {v:.3f} s" for k, v in r["time_per_mode_s"].items()))

@@ -48,6 +48,13 @@ class Log:
     def __len__(self):
         return len(self.lines)
 
+    def tail(self, k):
+        """The same log from row k on (its file line numbers kept)."""
+        if k <= 0:
+            return self
+        return Log(self.path, self.header, {name: col[k:] for name, col in self.cols.items()},
+                   self.lines[k:], self.header_line, self.dropped)
+
     def has(self, name):
         return name in self.cols
 

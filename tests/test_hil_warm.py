@@ -76,7 +76,7 @@ def test_a_warm_twin_run_imports_no_spec_model_and_writes_the_cold_runs_bytes(tm
     # ... the second took its view and the MJCF from the cache
     assert not [m for m in HEAVY if m in mods[1]], sorted(m for m in HEAVY if m in mods[1])
     assert outs[0] == outs[1]
-    assert "twin: distance" in outs[1][1]
+    assert "twin: from " in outs[1][1]
 
 
 def test_a_warm_replay_imports_no_spec_model(tmp_path, own_spec):

@@ -33,6 +33,26 @@ ROLL_ROWS = [
 ]
 
 
+def test_standing_and_homing_before_the_first_request_are_not_measured(tmp_path):
+    # The same roll preceded by 0.3 s in stop with the legs driven (homing
+    # against the stops): the experiment is measured from the first roll
+    # row, so every figure is the bare roll's, and the report says so.
+    before = [dict(t_s=-0.3 + 0.1 * k, mode="stop", req_mode="roll", state="STOP", front_duty=-0.35,
+                   rear_duty=0.35, unwrapped_deg=0, body_deg=0) for k in range(3)]
+    log = tmp_path / "homed.csv"
+    write_log(log, [dict(r, t_s=round(r["t_s"] + 0.3, 2)) for r in before + ROLL_ROWS])
+    bare = tmp_path / "roll.csv"
+    write_log(bare, ROLL_ROWS)
+    a = json.loads(run("analyze", log, "--spec", SPEC, "--json", "--distance-m", 0.02).stdout)
+    b = json.loads(run("analyze", bare, "--spec", SPEC, "--json", "--distance-m", 0.02).stdout)
+    assert a["rows"] == 8 and a["rows_before_start"] == 3 and a["measured_from_s"] == pytest.approx(0.3)
+    for key in ("energy_total_j", "duration_s", "cost_of_transport", "speed_m_s", "transitions"):
+        assert a[key] == pytest.approx(b[key]), key
+    assert "stop" not in a["time_per_mode_s"]
+    text = run("analyze", log, "--spec", SPEC, "--distance-m", 0.02).stdout
+    assert "measured from 0.300 s, the first row in walk or roll mode (3 rows before it" in text
+
+
 def test_energy_and_cot_equal_hand_computation(tmp_path):
     log = tmp_path / "roll.csv"
     write_log(log, ROLL_ROWS)

@@ -46,7 +46,7 @@ def test_cached_and_freshly_built_twin_write_the_same_csv(tmp_path):
         out.append(r.stdout.replace("run%d.csv" % k, "run.csv"))
         assert len(os.listdir(tmp_path / "mjcf")) == 1
     assert (tmp_path / "run0.csv").read_bytes() == (tmp_path / "run1.csv").read_bytes()
-    assert out[0] == out[1] and "twin: distance" in out[0]
+    assert out[0] == out[1] and "twin: from " in out[0]
 
 
 def test_cache_gives_build_mjcf_and_follows_the_spec(tmp_path, monkeypatch, model):
