@@ -674,7 +674,7 @@ def twin_summary(csv_path, model, spec_path, state, log=None):
         "twin: %.2f revolutions%s, %d walk cycles%s, %s recoveries"
         % (r["revolutions"], " (%.2f s each)" % per_rev if per_rev else "", r["walk_cycles"],
            " (%.2f s each)" % per_cycle if per_cycle else "", "?" if recoveries is None else recoveries),
-        "twin: energy %.2f J from motor power (%.2f J integrated in the twin), %.2f J by eq. (4); "
+        "twin: energy %.2f J from motor power (the whole run: %.2f J integrated in the twin), %.2f J by eq. (4); "
         "CoT %s from power, %s by eq. (5)"
         % (r.get("energy_from_power_j", 0.0), state["energy_j"], r["energy_total_j"],
            "%.2f" % cot_p if cot_p is not None else "-", "%.2f" % cot_4 if cot_4 is not None else "-"),
