@@ -10,6 +10,7 @@ import array
 import bisect
 import collections
 import errno
+import operator
 import os
 import random
 import select
@@ -30,6 +31,7 @@ CHUNK_US = 100000       # virtual time between link polls in `run` (the output d
 BRIDGE_BYTES = 512      # host bytes the USB-serial bridge holds before the host must wait
                         # (about 44 ms of wire time at 115200 baud; the mEDBG's exact figure
                         # is not published: a bound of this order is what matters)
+QUIET_CHUNK_US = 5000000  # and once `run` has nothing left to send (about 500 telemetry rows, 32 kB)
 SERVE_CHUNK_US = 2000   # and in `serve` (keeps the pty latency ~2 ms x speed)
 PARAM_WAIT_US = 100000  # how long `run` waits for one --set value's readback (w2r-host set's
                         # default wait is longer, but a virtual device answers in a few ms)
@@ -286,14 +288,22 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
     nfields = len(TRUTH_FIELDS)
     no_truth = ",".join([""] * len(TRUTH_FIELDS))
     t_ms_at = rows.idx["t_ms"]
-    unpack = rows.struct.unpack_from
-    row_line = rows.line
+    homed_at = rows.idx.get("homed")
+    iter_unpack = rows.struct.iter_unpack
+    row_lines = rows.lines
     if twin:
         result.log = SummaryColumns(result.columns)
         collect = result.log.add
     fault_at, state_at = rows.idx["fault"], rows.idx["state"]
+    fault_of = operator.itemgetter(fault_at)
     fault_names = list(layout["faults"])
     last = {"fault": 0, "state": 0}
+    all_homed = (1 << len(LEGS)) - 1
+    # Telemetry frames come out of the decoder in bulk (their SEQs and
+    # payloads, FrameDecoder.feed's split), are unpacked in one call and
+    # formatted in one (RowMaker.lines): no Python object or call per frame
+    # besides its row. Every other frame is a Frame, in order.
+    tel_id = layout["messages"]["telemetry"]["id"]
 
     def truth_at(t_ms):
         x = (t_ms + 0.5) / 1000.0
@@ -310,23 +320,18 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
             truth.popleft()
         return cur[0]
 
-    def take(data):
-        if twin:
-            got = emu.dev.twin_truth()
-            if got is not None:
-                truth.append([got[0], got[1], 0])
-        batch = []
-        for frame in decoder.feed(data):
-            if frame.name == "telemetry":
-                line = row_line(frame.seq, frame.payload)
-                if not homed["ok"] and decoder.values(frame)["homed"] & 0x7F == (1 << len(LEGS)) - 1:
+    def telemetry(seqs, payloads):
+        """The frames' values, and what they tell the run (homed, faults)."""
+        values = list(iter_unpack(b"".join(payloads)))
+        if not homed["ok"]:
+            for v in values:
+                if v[homed_at] & 0x7F == all_homed:
                     homed["ok"] = True
-                    result.homed_s = decoder.values(frame)["t_ms"] / 1000.0
-                v = unpack(frame.payload)
-                if twin:
-                    s = truth_at(v[t_ms_at])
-                    line += "," + (TRUTH_FMT % s if s is not None else no_truth)
-                batch.append(line)
+                    result.homed_s = v[t_ms_at] / 1000.0
+                    break
+        faults = list(map(fault_of, values))
+        if faults.count(last["fault"]) != len(faults):
+            for v in values:
                 if v[fault_at] != last["fault"]:
                     if v[fault_at]:
                         # the state it struck in: this row may already show the stop
@@ -334,7 +339,48 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
                                               _name(states, last["state"])))
                     last["fault"] = v[fault_at]
                 last["state"] = v[state_at]
-            elif frame.name == "event":
+        else:
+            last["state"] = values[-1][state_at]
+        return values
+
+    def emit(seqs, values):
+        """The frames' rows, to the sink or the result."""
+        batch = row_lines(seqs, values)
+        if twin:
+            for k, v in enumerate(values):
+                s = truth_at(v[t_ms_at])
+                batch[k] += "," + (TRUTH_FMT % s if s is not None else no_truth)
+            collect(batch)
+        result.rows += len(batch)
+        if sink is None:
+            result.lines += batch
+        else:
+            batch.append("")
+            sink.write("\n".join(batch))
+
+    # A long streamed replay formats and writes its rows on a second thread
+    # (_Writer), while this one is in the emulation, which runs without the
+    # GIL: the two halves of the work overlap on a machine with two cores.
+    # One writer, in order: the same bytes. (The twin's rows take its ground
+    # truth as they are made, so a twin run stays on one thread.)
+    writer = _Writer(emit) if sink is not None and not twin and duration_s >= THREADED_MIN_S else None
+    done = False
+
+    def take(data):
+        if twin:
+            got = emu.dev.twin_truth()
+            if got is not None:
+                truth.append([got[0], got[1], 0])
+        seqs, payloads = [], []
+        frames = decoder.feed(data, split=(tel_id, seqs, payloads))
+        if seqs:
+            values = telemetry(seqs, payloads)
+            if writer is None:
+                emit(seqs, values)
+            else:
+                writer.put(seqs, values)
+        for frame in frames:
+            if frame.name == "event":
                 v = decoder.values(frame)
                 result.transitions.append((v["t_ms"] / 1000.0, _name(states, v["from_state"]),
                                            _name(states, v["to_state"])))
@@ -345,56 +391,102 @@ def replay(emu, schedule, duration_s, sink=None, params=(), on_mark=None):
                 names = {p["id"]: p["name"] for p in layout["params"]}
                 status = layout["ack_status"][v["status"]][0] if v["status"] < len(layout["ack_status"]) else "?"
                 result.params.append((names.get(v["param"], "?"), status, v["value"]))
-        if batch:
-            result.rows += len(batch)
-            if twin:
-                collect(batch)
-            if sink is None:
-                result.lines += batch
-            else:
-                batch.append("")
-                sink.write("\n".join(batch))
 
-    # Poll on a fixed grid and send each mode request at its own time, so
-    # the byte stream depends on nothing but the inputs.
-    pending = sorted((int(round(t * 1e6)), m) for t, m in schedule)
-    # A spec with a link watchdog stops a robot whose host goes quiet: this
-    # run is the host, so it sends heartbeats as `w2r-host monitor` does.
-    beats = []
-    if layout.get("link_timeout_s"):
-        # imported here: host.monitor pulls in the serial link and its client
-        from w2r.host.monitor import heartbeat_period
-        every = int(round(heartbeat_period(layout) * 1e6))
-        beats = list(range(every, end_us, every))
-    t_now = 0
-    # The firmware answers each set_param with a readback and drops a frame
-    # its transmit buffer has no room for, as the board does: so, like
-    # `w2r-host set`, send one value and wait for its readback before the
-    # next (polled every SERVE_CHUNK_US; a value never read back is left for
-    # check_params to report after PARAM_WAIT_US).
-    for pid, _, value in params:
-        emu.send(encoder.encode("set_param", pid, value))
-        want, waited = len(result.params) + 1, 0
-        while len(result.params) < want and waited < PARAM_WAIT_US and t_now < end_us:
-            t_next = min(t_now + SERVE_CHUNK_US, end_us)
-            take(emu.advance(t_next))
-            waited += t_next - t_now
-            t_now = t_next
-    k = 0
-    for mark in _marks(end_us, pending + [(t, None) for t in beats]):
-        if mark <= t_now:
-            continue
-        while k < len(beats) and beats[k] <= t_now:
-            emu.send(encoder.encode("heartbeat"))
-            k += 1
-        while pending and pending[0][0] <= t_now and homed["ok"]:
-            emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
-        take(emu.advance(mark))
-        t_now = mark
-        if on_mark is not None:
-            on_mark(mark)
+    try:
+        # Poll on a fixed grid and send each mode request at its own time, so
+        # the byte stream depends on nothing but the inputs.
+        pending = sorted((int(round(t * 1e6)), m) for t, m in schedule)
+        # A spec with a link watchdog stops a robot whose host goes quiet: this
+        # run is the host, so it sends heartbeats as `w2r-host monitor` does.
+        beats = []
+        if layout.get("link_timeout_s"):
+            # imported here: host.monitor pulls in the serial link and its client
+            from w2r.host.monitor import heartbeat_period
+            every = int(round(heartbeat_period(layout) * 1e6))
+            beats = list(range(every, end_us, every))
+        t_now = 0
+        # The firmware answers each set_param with a readback and drops a frame
+        # its transmit buffer has no room for, as the board does: so, like
+        # `w2r-host set`, send one value and wait for its readback before the
+        # next (polled every SERVE_CHUNK_US; a value never read back is left for
+        # check_params to report after PARAM_WAIT_US).
+        for pid, _, value in params:
+            emu.send(encoder.encode("set_param", pid, value))
+            want, waited = len(result.params) + 1, 0
+            while len(result.params) < want and waited < PARAM_WAIT_US and t_now < end_us:
+                t_next = min(t_now + SERVE_CHUNK_US, end_us)
+                take(emu.advance(t_next))
+                waited += t_next - t_now
+                t_now = t_next
+        k = 0
+        for mark in _marks(end_us, pending + [(t, None) for t in beats]):
+            if mark <= t_now:
+                continue
+            while k < len(beats) and beats[k] <= t_now:
+                emu.send(encoder.encode("heartbeat"))
+                k += 1
+            while pending and pending[0][0] <= t_now and homed["ok"]:
+                emu.send(emu.mode_frame(encoder, pending.pop(0)[1]))
+            if not pending and k == len(beats):
+                # Nothing left to send: when the link is read changes nothing
+                # (the device's output waits, unbounded, for the host), so it is
+                # read less often: fewer foreign calls and bigger batches.
+                mark = max(mark, min(end_us, t_now + QUIET_CHUNK_US))
+            take(emu.advance(mark))
+            t_now = mark
+            if on_mark is not None:
+                on_mark(mark)
+        done = True
+    finally:
+        if writer is not None:
+            writer.close(failing=not done)
     result.link = decoder.stats
     return result
+
+
+THREADED_MIN_S = 60.0   # robot seconds from which a streamed replay writes on a second thread
+
+
+class _Writer:
+    """Calls fn(*item) for each put(item), in order, on one thread of its
+    own. close() waits for the rest and raises what fn raised (put raises
+    it too, as soon as it is known); close(failing=True), after an
+    exception in the caller, drops what is left: nothing is written once
+    the run failed."""
+
+    def __init__(self, fn):
+        import queue
+        import threading
+        self.fn, self.error, self.dropping = fn, None, False
+        # Bounded: a few batches ahead at most (memory stays flat).
+        self.q = queue.Queue(maxsize=4)
+        self.thread = threading.Thread(target=self._run, name="w2r-hil rows", daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while True:
+            item = self.q.get()
+            if item is None:
+                return
+            if self.error is None and not self.dropping:
+                try:
+                    self.fn(*item)
+                except BaseException as e:  # handed to the caller's thread
+                    self.error = e
+
+    def put(self, *item):
+        if self.error is not None:
+            raise self.error
+        self.q.put(item)
+
+    def close(self, failing=False):
+        """failing: the caller is unwinding an exception of its own."""
+        if failing:
+            self.dropping = True
+        self.q.put(None)
+        self.thread.join()
+        if self.error is not None and not failing:
+            raise self.error
 
 
 # Ground truth in the CSV: 10 um, 0.001 deg, 0.1 mW (fixed decimals: the same
@@ -413,6 +505,8 @@ def run(args, recording, model, spec_path, out=None):
     else:
         schedule = sorted(args.mode) if args.mode else list(recording.modes)
         duration = args.duration if args.duration is not None else recording.duration_s
+        # The library has copied the samples; the command is done with them.
+        recording.release()
     settings = param_ids(emu.layout, getattr(args, "set", []))
     with AtomicCsv(args.csv) as sink:
         # Rows stream to a temporary file beside the target, renamed into
@@ -573,12 +667,14 @@ def twin_summary(csv_path, model, spec_path, state, log=None):
     per_rev = r.get("s_per_revolution")
     per_cycle = r.get("s_per_walk_cycle")
     return "\n".join([
-        "twin: distance %.3f m in %.2f s: %.3f m/s, %.2f body lengths/s"
-        % (r.get("distance_m", 0.0), r["duration_s"], r.get("speed_m_s", 0.0), r.get("body_lengths_per_s", 0.0)),
+        "twin: from %.3f s (the first row in walk or roll mode, after homing): distance %.3f m in %.2f s: "
+        "%.3f m/s, %.2f body lengths/s"
+        % (r["measured_from_s"], r.get("distance_m", 0.0), r["duration_s"], r.get("speed_m_s", 0.0),
+           r.get("body_lengths_per_s", 0.0)),
         "twin: %.2f revolutions%s, %d walk cycles%s, %s recoveries"
         % (r["revolutions"], " (%.2f s each)" % per_rev if per_rev else "", r["walk_cycles"],
            " (%.2f s each)" % per_cycle if per_cycle else "", "?" if recoveries is None else recoveries),
-        "twin: energy %.2f J from motor power (%.2f J integrated in the twin), %.2f J by eq. (4); "
+        "twin: energy %.2f J from motor power (the whole run: %.2f J integrated in the twin), %.2f J by eq. (4); "
         "CoT %s from power, %s by eq. (5)"
         % (r.get("energy_from_power_j", 0.0), state["energy_j"], r["energy_total_j"],
            "%.2f" % cot_p if cot_p is not None else "-", "%.2f" % cot_4 if cot_4 is not None else "-"),
