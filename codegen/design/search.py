@@ -182,6 +182,12 @@ def run(n=6000, seed=1, w=60.0, h=60.0, reach=45.0, leg_range=(-10.0, 45.0), ste
     their number) while the designs are still being drawn.
     progress: w2r.codegen.progress.progress (a bar on a terminal), or None."""
     import contextlib
+
+    # Before the bar, not lazily inside it (generate_parts' first
+    # default_rng): numpy.random's Cython module init swallows a
+    # KeyboardInterrupt that lands in it, so a Ctrl-C at the freshly drawn
+    # bar was lost about one time in fifteen and the search ran on.
+    import numpy.random  # noqa: F401
     stage = progress or (lambda *a, **k: contextlib.nullcontext(lambda *a, **k: None))
     # one bar: drawing and evaluating overlap, and designs count as evaluated
     with stage("drawing designs (Algorithm 1), evaluating J1, J2", total=n, unit="designs") as advance:
