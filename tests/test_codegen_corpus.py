@@ -15,7 +15,9 @@ Compiling a few hundred firmwares would take minutes, so accepted variants
 are grouped by their generated C++ (spec hash masked: it is a u32 constant
 either way) and each distinct output is compiled once per toolchain, as one
 translation unit holding main.cpp, the core library, the tables and a probe
-that touches every generated symbol, with -fsyntax-only.
+that touches every generated symbol, with -fsyntax-only; an output whose
+every input (compiler, flags, included files) is unchanged since it last
+compiled clean is found in the shared build cache instead.
 """
 from __future__ import annotations
 
@@ -391,6 +393,51 @@ def _avr_flags():
     return [f for f in flags.split() if f != f"-I{gen}"]
 
 
+# A distinct output that compiled clean is remembered in the shared,
+# content-keyed build cache (w2r.hil.build.shared_cache, as the native HIL
+# builds are): its key is the compiler, the flags and the bytes of every
+# file the translation unit includes (the generated ones and, from one
+# `-M` listing per toolchain, main.cpp, the core library, the shim and the
+# system headers), so an unchanged tree compiles nothing again and any
+# change to a header, a template or the compiler compiles every output.
+# Failures are never cached.
+CORPUS_CACHE = hil_build.shared_cache() / "codegen-corpus"
+
+
+def _fixed_inputs_key(cmd, gen_dir: str) -> str:
+    """What all outputs of one toolchain share: compiler, flags (the
+    variant's folder masked), every included file outside that folder."""
+    import hashlib
+    dep = subprocess.run([c for c in cmd if c != "-fsyntax-only"][:-1] + ["-M", cmd[-1]],
+                         capture_output=True, text=True)
+    if dep.returncode != 0:
+        return ""          # compiled below, where its error is reported
+    version = subprocess.run([cmd[0], "--version"], capture_output=True, text=True).stdout
+    h = hashlib.sha256()
+    h.update((shutil.which(cmd[0]) or cmd[0]).encode() + b"\0" + version.encode() + b"\0")
+    h.update("\0".join(c.replace(gen_dir, "<gen>").replace(ROOT, "<root>") for c in cmd[1:-1]).encode())
+    files = dep.stdout.replace("\\\n", " ").split(":", 1)[1].split()
+    for f in sorted(set(os.path.realpath(f) for f in files)):
+        if os.path.dirname(f) == os.path.realpath(gen_dir):
+            continue
+        h.update(b"\0" + f.replace(ROOT, "<root>").encode() + b"\0")
+        with open(f, "rb") as fh:
+            h.update(fh.read())
+    return h.hexdigest()
+
+
+def _output_key(fixed: str, gen_dir: str) -> str:
+    import hashlib
+    h = hashlib.sha256(fixed.encode())
+    for name in sorted(os.listdir(gen_dir)):
+        with open(os.path.join(gen_dir, name), "rb") as fh:
+            text = fh.read()
+        if name == "unity.cpp":          # the list of sources, wherever they are
+            text = text.replace(gen_dir.encode(), b"<gen>").replace(ROOT.encode(), b"<root>")
+        h.update(b"\0" + name.encode() + b"\0" + text)
+    return h.hexdigest()[:24]
+
+
 def compile_outputs(groups: dict, avr: bool):
     """groups: masked output -> (variant ids, files). Returns failures."""
     avr_flags = _avr_flags() if avr else None
@@ -403,14 +450,26 @@ def compile_outputs(groups: dict, avr: bool):
             with open(os.path.join(gen, name), "w", encoding="utf-8") as fh:
                 fh.write(text)
         unity = _unity(gen)
-        jobs.append((ids, "native", _native_cmd(gen, unity)))
+        jobs.append((ids, "native", gen, _native_cmd(gen, unity)))
         if avr:
-            jobs.append((ids, "avr", ["avr-g++"] + avr_flags + [f"-I{gen}", "-fsyntax-only", unity]))
+            jobs.append((ids, "avr", gen, ["avr-g++"] + avr_flags + [f"-I{gen}", "-fsyntax-only", unity]))
+    fixed = {}
+    for ids, kind, gen, cmd in jobs:
+        if kind not in fixed:
+            fixed[kind] = _fixed_inputs_key(cmd, gen)
 
     def run(job):
-        ids, kind, cmd = job
+        ids, kind, gen, cmd = job
+        stamp = CORPUS_CACHE / kind / _output_key(fixed[kind], gen) if fixed[kind] else None
+        if stamp is not None and stamp.is_file():
+            return None
         r = subprocess.run(cmd, capture_output=True, text=True)
-        return None if r.returncode == 0 else f"{kind} build of {ids[:3]} failed:\n{r.stderr[-1500:]}"
+        if r.returncode != 0:
+            return f"{kind} build of {ids[:3]} failed:\n{r.stderr[-1500:]}"
+        if stamp is not None:
+            stamp.parent.mkdir(parents=True, exist_ok=True)
+            stamp.write_text(" ".join(ids[:3]) + "\n")
+        return None
     try:
         with ThreadPoolExecutor(max_workers=2) as pool:
             return [f for f in pool.map(run, jobs) if f]

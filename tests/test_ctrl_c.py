@@ -187,7 +187,19 @@ def test_hil_run_long(tmp_path, built):
     out = tmp_path / "out.csv"
     p = start("w2r-hil", "run", "--imu", os.path.join(REC, "roll.csv"), "--loop", "--duration", "3600",
               "--csv", out)
-    until(lambda: p.poll() is not None or cpu_seconds(p.pid) > 2.5, "the run to be under way")
+    def replaying():
+        # the firmware's library is loaded (start-up is over) and the run has
+        # spent CPU beyond it
+        if p.poll() is not None:
+            return True
+        with open(f"/proc/{p.pid}/maps") as fh:
+            if "libw2r_hil.so" not in fh.read():
+                return False
+        if loaded_at[0] is None:
+            loaded_at[0] = cpu_seconds(p.pid)
+        return cpu_seconds(p.pid) > loaded_at[0] + 0.3
+    loaded_at = [None]
+    until(replaying, "the run to be under way")
     rc, so, se = ctrl_c(p)
     assert_interrupted("w2r-hil", rc, se)
     assert os.listdir(tmp_path) == []
@@ -222,9 +234,30 @@ def test_hil_serve(tmp_path, built):
 
 
 # ------------------------------------------------------------ w2r-design
+def children(pid):
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            return [int(c) for c in fh.read().split()]
+    except OSError:
+        return []
+
+
 def test_design_search(tmp_path):
     p = start("w2r-design", "search", "-n", "500000", "-o", tmp_path / "d.csv", "--plot", tmp_path / "p.png")
-    until(lambda: p.poll() is not None or cpu_seconds(p.pid) > 2.5, "the search to be under way")
+
+    def evaluating():
+        # its workers are forked and each has spent CPU on a chunk of designs
+        # (so its start-up is over) while the parent is still drawing more
+        if p.poll() is not None:
+            return True
+        if len(os.sched_getaffinity(0)) < 2:      # one core: no workers, all in the parent
+            return cpu_seconds(p.pid) > 2.5
+        kids = children(p.pid)
+        try:
+            return len(kids) >= 2 and all(cpu_seconds(k) >= 0.1 for k in kids)
+        except OSError:         # a worker ended between the two reads
+            return False
+    until(evaluating, "the search to be under way")
     rc, so, se = ctrl_c(p)
     assert_interrupted("w2r-design", rc, se)
     assert os.listdir(tmp_path) == []
