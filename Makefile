@@ -25,10 +25,13 @@ demo: $(STAMP)
 	$(BIN)/w2r-codegen gait.yaml
 	$(BIN)/python -m w2r.hil.demo
 
-# Both cores (pytest-xdist); native builds come from the shared, content-keyed
-# cache (~/.cache/w2r), so a fresh clone of unchanged sources rebuilds nothing.
+# Both cores (pytest-xdist); native builds and the codegen corpus's compiles
+# come from the shared, content-keyed cache (~/.cache/w2r), so a fresh clone
+# of unchanged sources rebuilds nothing. worksteal: a worker that runs out
+# takes the tail of the other's queue (tests/conftest.py puts the longest
+# tests first, so that tail is short ones).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 avr:
 	$(MAKE) -C firmware/avr

@@ -58,3 +58,30 @@ def root():
 def default_spec_text():
     with open(os.path.join(ROOT, "gait.yaml"), encoding="utf-8") as fh:
         return fh.read()
+
+
+# The longest tests (by `pytest --durations`), run first: with xdist the
+# suite ends when its last worker does, so a long test started late leaves
+# the other cores idle behind it. Longest first, the last tests a worker
+# takes are short ones (`make test` uses --dist worksteal: an idle worker
+# takes the tail of a busy one's queue). A test not named here runs in its
+# usual place; the order is otherwise pytest's.
+LONGEST_FIRST = (
+    "tests/test_codegen_corpus.py::test_corpus",
+    "tests/test_link_timeout.py::test_monitor_heartbeats_then_lost_link_on_the_emulated_device",
+    "tests/test_tune.py::test_dask_cluster_via_scheduler_survives_a_killed_worker",
+    "tests/test_tune.py::test_ctrl_c_with_a_local_cluster_is_one_line_and_nothing_written",
+    "tests/test_host_view.py::test_link_lost_shows_in_the_view_and_the_dump_goes_to_stderr",
+    "tests/test_demo.py::test_demo_leaves_csv_and_plot",
+    "tests/test_tunables.py::test_w2r_host_set_of_a_guard_constant_changes_the_threshold",
+    "tests/test_progress.py::test_first_build_and_a_long_hil_run_show_progress_on_a_terminal_only",
+    "tests/test_codegen_corpus.py::test_libyaml_path_builds_what_pyyaml_builds",
+    "tests/test_packaging.py::test_wheel_builds_without_warnings_and_ships_the_data",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item):
+        test = item.nodeid.split("[", 1)[0]      # every parameter of a named test
+        return LONGEST_FIRST.index(test) if test in LONGEST_FIRST else len(LONGEST_FIRST)
+    items.sort(key=rank)    # stable: the rest keep their order
