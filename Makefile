@@ -7,10 +7,14 @@ STAMP   := $(VENV)/.installed
 
 .PHONY: demo test codegen avr bench clean
 
+# --no-compile: pip would byte-compile all ~7000 modules of the
+# dependencies (a third of a fresh clone's install); Python compiles the
+# few hundred a run imports on first use and keeps them in __pycache__.
+# The venv's own pip (python3 -m venv's, 23.x here) installs the editable
+# package as it is; upgrading it first cost a few seconds on every clone.
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q --no-compile -e '.[test]'
 	touch $(STAMP)
 
 codegen: $(STAMP)
