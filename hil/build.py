@@ -26,6 +26,10 @@ objects and models, and a test of one covers the build of the other. The
 replay path never calls into MuJoCo. The MuJoCo version is part of the build
 key.
 
+The shim's objects (``hil/native/*.cpp`` include nothing generated) are
+kept under ``objects/`` in the cache, keyed by their own inputs, so a build
+for another spec compiles only the firmware and links (:func:`_shared_objects`).
+
 Variants: ``normal`` (-O2 with link-time optimisation) and ``asan``
 (AddressSanitizer + UBSan; Python must run with libasan preloaded, see
 :func:`sanitizer_env`).
@@ -399,9 +403,10 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         # The first build takes seconds (LTO link included): say so on a terminal.
         what = "native build of the %s%s" % ("shim self-test" if sketch else "firmware",
                                                "" if variant == "normal" else " (%s)" % variant)
+        shared = {} if sketch else _shared_objects(root, variant, flags, gen, mj_inc, mj_version)
         try:
             with progress(what, total=len(sources) + 1, unit="steps") as advance:
-                objs = _compile_all(sources, flags, tmp, jobs or os.cpu_count() or 2, verbose, advance)
+                objs = _compile_all(sources, flags, tmp, jobs or os.cpu_count() or 2, verbose, advance, shared)
                 # -Bsymbolic: each private copy of the library binds to its own
                 # firmware globals even if another copy is loaded in the process.
                 link = ([CXX, "-shared", "-Wl,-Bsymbolic", "-o", str(tmp / LIB_NAME)] + [str(o) for o in objs]
@@ -428,14 +433,53 @@ def _rel(path, root):
 CXX17_SOURCES = ("twin.cpp",)
 
 
-def _compile_all(sources, flags, tmp, jobs, verbose, advance=lambda: None):
+def _src_flags(src, flags):
+    if src.name in CXX17_SOURCES and src.parent == NATIVE_DIR:
+        return ["-std=c++17" if f == "-std=c++11" else f for f in flags]
+    return flags
+
+
+def _shared_objects(root, variant, flags, gen, mj_inc, mj_version):
+    """{shim source: (its object in the cache, the flags it is compiled with)}.
+
+    The shim (hil/native/*.cpp, most of a build's compile time) includes
+    nothing generated from a spec, so its objects are the same for every
+    spec: they are compiled without the generated folder on the include
+    path (a shim file that included a generated header would fail to
+    build, not be shared wrongly) and kept under objects/, keyed by the
+    compiler, the flags, the source and every header the shim can see.
+    A build for another spec (or another checkout of the same sources)
+    then compiles only the firmware and links."""
+    shim_flags = [f for f in flags if f != "-I%s" % gen]
+    fixed = [d for d in include_dirs(root, gen) if d != gen]
+    headers = build_key([], _headers(fixed), [], root, compiler=False)
+    out = {}
+    for src in shim_sources():
+        src_flags = _src_flags(src, shim_flags)
+        masked = [_rel(f[2:], root) if f.startswith("-I") else "<mujoco>" if f == str(mj_inc) else f
+                  for f in src_flags]
+        key = build_key([src], [], [_compiler_stamp(), "mujoco=" + mj_version, headers] + masked, root,
+                        compiler=False)
+        out[src] = (cache_root(root) / "objects" / ("%s-%s-%s.o" % (src.stem, variant, key)), src_flags)
+    return out
+
+
+def _compile_all(sources, flags, tmp, jobs, verbose, advance=lambda: None, shared=None):
+    """Objects of sources, compiled jobs at a time; shared: sources whose
+    object is kept in the cache (_shared_objects), used from there if present."""
     import subprocess
-    objs, running = [], []
+    shared = shared or {}
+    objs, running, keep = [], [], []
     for i, src in enumerate(sources):
         obj = tmp / ("%02d_%s.o" % (i, src.stem))
-        src_flags = flags
-        if src.name in CXX17_SOURCES and src.parent == NATIVE_DIR:
-            src_flags = ["-std=c++17" if f == "-std=c++11" else f for f in flags]
+        src_flags = _src_flags(src, flags)
+        if src in shared:
+            kept, src_flags = shared[src]
+            if kept.is_file():
+                objs.append(kept)
+                advance()
+                continue
+            keep.append((obj, kept))
         cmd = [CXX] + src_flags + ["-c", str(src), "-o", str(obj)]
         if verbose:
             print(" ".join(cmd), file=sys.stderr)
@@ -448,6 +492,15 @@ def _compile_all(sources, flags, tmp, jobs, verbose, advance=lambda: None):
     for item in running:
         _wait(item)
         advance()
+    for obj, kept in keep:
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        part = kept.parent / (".tmp-%d-%s" % (os.getpid(), kept.name))
+        try:
+            shutil.copyfile(obj, part)
+            os.replace(part, kept)       # whole or not at all; equal racing writers are fine
+        finally:
+            if part.exists():
+                part.unlink()
     return objs
 
 

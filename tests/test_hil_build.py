@@ -84,3 +84,28 @@ def test_a_cached_library_loads_after_the_checkout_that_built_it_is_gone(tmp_pat
     out = subprocess.run([sys.executable, "-c", probe, str(moved)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == hilbuild.mujoco_dist()[2]
+
+
+def test_the_shim_objects_are_shared_by_every_spec(tmp_path):
+    # The shim includes nothing generated: a build for another spec reuses
+    # its objects (same cache path) and compiles them without the spec's
+    # generated folder on the include path; the firmware's are its own.
+    text = open(SPEC, encoding="utf-8").read()
+    other = tmp_path / "slow.yaml"
+    other.write_text(text.replace("  rate_hz: 100", "  rate_hz: 25"), encoding="utf-8")
+    root = hilbuild.repo_root()
+    mj_inc, _, mj_version = hilbuild.mujoco_dist()
+    shared = {}
+    for spec in (SPEC, str(other)):
+        gen = hilbuild.generate(spec, root)
+        flags = (hilbuild.COMMON_FLAGS + hilbuild.VARIANTS["normal"]
+                 + ["-I%s" % d for d in hilbuild.include_dirs(root, gen)] + ["-isystem", str(mj_inc)])
+        objs = hilbuild._shared_objects(root, "normal", flags, gen, mj_inc, mj_version)
+        assert set(objs) == set(hilbuild.shim_sources())
+        assert all("-I%s" % gen not in f for _, f in objs.values())
+        shared[spec] = {src: obj for src, (obj, _) in objs.items()}
+    assert shared[SPEC] == shared[str(other)]
+    assert hilbuild.generate(SPEC, root) != hilbuild.generate(str(other), root)
+    asan = hilbuild._shared_objects(root, "asan", hilbuild.COMMON_FLAGS + hilbuild.VARIANTS["asan"], gen, mj_inc,
+                                    mj_version)
+    assert not set(o for o, _ in asan.values()) & set(shared[SPEC].values())
