@@ -44,7 +44,8 @@ DEFAULT_DURATION_S = 8.0
 DEFAULT_MIN_SPEED = 0.05   # m/s: slower is "no progress" (about half a body length per 10 s)
 # The mode request goes out this long after power-up, when the parameters
 # (about 11 bytes each at the spec's baud) are long read back: the trial is
-# then the same run as the tuned spec's own firmware with `--mode roll@0.1`.
+# then the same run as the tuned spec's own firmware with `--mode roll@0.1`
+# (the firmware takes it once homing has finished; measured_rows).
 MODE_AT_S = 0.1
 
 
@@ -211,6 +212,24 @@ def _spec_here(spec_text: str, spec_name: str):
     return _SPECS[key]
 
 
+def measured_rows(columns, lines, gait: str) -> list:
+    """The telemetry rows eq. (4)-(5) and the speed are measured over: from
+    the first row in the gait's mode (the firmware took the request) to the
+    end. The paper sums eq. (4) "for the duration of a given experiment"
+    (Section V.D), a run that starts with the robot standing and includes
+    the 0.6 s of start-up before rolling (V.B, Fig. 6b); its robot had no
+    homing. Ours homes at power-up (about 0.7 s against the stops, issue
+    10), which the firmware finishes before it takes a walk or roll request:
+    that is calibration, not locomotion, so the window starts after it and
+    keeps the start-up. A run that never enters the mode keeps every row
+    from the request on (it fails as no progress)."""
+    mi = columns.index("mode")
+    for k, line in enumerate(lines):
+        if line.split(",")[mi] == gait:
+            return lines[k:]
+    return [line for line in lines if float(line.split(",", 1)[0]) >= MODE_AT_S - 1e-9]
+
+
 def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, duration_s: float) -> dict:
     """One twin run of the firmware with values set over the link."""
     from w2r.host import analyze, logfile
@@ -225,13 +244,11 @@ def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, durati
     try:
         session.check_params(result, settings)
     except session.EmulationError as e:
-        # The values all go out at power-up, as `w2r-hil run --set` sends
-        # them; past about 19 of them the emulated link loses replies.
-        raise TuneError(f"{e} ({len(settings)} tunables set at power-up; the emulated link lost a reply: "
-                        "tune fewer of them with --tune)") from None
-    # Figures from the mode request on: before it the robot stands in STOP,
-    # and the parameter readbacks displace a few telemetry rows there.
-    kept = [line for line in result.lines if float(line.split(",", 1)[0]) >= MODE_AT_S - 1e-9]
+        # The values go out at power-up, one at a time, as `w2r-hil run
+        # --set` sends them: a value refused or never read back is the spec's
+        # or the device's problem, not this trial's.
+        raise TuneError(f"{e} ({len(settings)} tunables set at power-up)") from None
+    kept = measured_rows(result.columns, result.lines, gait)
     fd, tmp = tempfile.mkstemp(suffix=".csv", prefix="w2r-trial-")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
@@ -329,6 +346,37 @@ def dask_setup(worker):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+# Dask's Client retries a refused connection until its timeout (10 s and
+# more). A scheduler that is up answers a TCP connect at once, so a plain
+# connect decides "unreachable" in this long at most; the Dask handshake
+# that follows keeps the 10 s it always had (a loaded remote scheduler).
+SCHEDULER_TIMEOUT_S = 3.0
+
+
+def check_scheduler(address: str) -> None:
+    """A TuneError naming the address unless a TCP connection to the Dask
+    scheduler at `address` (tcp://HOST:PORT, tls://..., HOST:PORT) opens.
+    Other transports (inproc, ucx) are left to Dask."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+    what = f"--scheduler {address}: cannot reach the Dask scheduler"
+    try:
+        scheme, loc = parse_address(address)
+        if scheme not in ("tcp", "tls"):
+            return
+        host, port = parse_host_port(loc)
+    except (ValueError, TypeError):
+        raise TuneError(f"--scheduler {address}: not a Dask scheduler address (use tcp://HOST:PORT)") from None
+    try:
+        with socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT_S):
+            pass
+    except socket.timeout:
+        raise TuneError(f"{what} (no answer in {SCHEDULER_TIMEOUT_S:g} s)") from None
+    except OSError as e:
+        raise TuneError(f"{what} ({e.strerror or e})") from None
+
+
 class DaskRunner:
     """Trials on a Dask distributed cluster: a LocalCluster of `workers`
     single-threaded processes on loopback, or the scheduler at `address`."""
@@ -345,10 +393,16 @@ class DaskRunner:
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         self.cluster = None
         if address:
+            check_scheduler(address)
             try:
                 self.client = Client(address, timeout="10s")
             except (OSError, TimeoutError) as e:
                 raise TuneError(f"--scheduler {address}: cannot reach the Dask scheduler ({e})") from None
+            except Exception as e:
+                # something listens there but does not speak Dask's protocol
+                # (garbage frame lengths end as a MemoryError, ...)
+                raise TuneError(f"--scheduler {address}: what answers there is not a Dask scheduler "
+                                f"({type(e).__name__})") from None
             info = self.client.scheduler_info()
             self.workers = max(1, sum(w.get("nthreads", 1) for w in info["workers"].values()))
         else:
@@ -372,9 +426,44 @@ class DaskRunner:
             raise
 
     def close(self):
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        """Shut the client and the cluster down whole, even on Ctrl-C: one
+        that lands here waits for the close to finish and is raised after
+        it. Cut short, the close was left to distributed's atexit hook,
+        which waited up to 10 s for the half-closed cluster."""
+        import signal
+        got = []
+        try:
+            old = signal.signal(signal.SIGINT, lambda *_: got.append(True))
+        except ValueError:          # not the main thread: nothing to hold
+            old = None
+        try:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+            global _DASK_USED
+            _DASK_USED = True
+        if got:
+            raise KeyboardInterrupt
+
+
+_DASK_USED = False
+
+
+def quiet_teardown() -> None:
+    """Once a command that ran Dask has decided and said its outcome: ignore
+    Ctrl-C for the rest of the process. Its teardown (distributed's and
+    multiprocessing's atexit hooks, then the interpreter's, which restores
+    SIGINT's default action before it frees the modules) takes a moment,
+    and a Ctrl-C there killed the process by the signal (exit -2) instead
+    of leaving the status the command had reported (0, 2 or 130). Only
+    after Dask: a process that did not start a cluster (a test calling the
+    CLI's main in-process) keeps its Ctrl-C."""
+    if _DASK_USED:
+        import signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def search(spec_path, dims, scenarios, gait, objective, trials, seed, runner, duration_s=DEFAULT_DURATION_S,
@@ -565,6 +654,8 @@ def run_cli(args, out=None) -> int:
     with open(args.spec, encoding="utf-8") as fh:
         spec_text = fh.read()
 
+    if args.scheduler:
+        check_scheduler(args.scheduler)   # before the build: an unreachable address is said at once
     # One native build serves every trial: make it now, not in N workers at once.
     from . import build as hilbuild
     hilbuild.build("normal", spec=args.spec)

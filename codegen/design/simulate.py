@@ -396,6 +396,8 @@ class Plan:
         self.scenarios, self.scenario_source = tune.resolve_scenarios(args.scenario, self.model, DEFAULT_SCENARIOS)
         stem = os.path.splitext(args.output)[0] + "-sim"
         self.csv, self.png, self.stem = stem + ".csv", stem + ".png", stem
+        if args.scheduler:
+            tune.check_scheduler(args.scheduler)    # before the search: an unreachable address is said at once
 
     def run(self, legs, table, out):
         """Simulate; returns the Outputs to commit (nothing is written here)."""
