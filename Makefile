@@ -7,10 +7,14 @@ STAMP   := $(VENV)/.installed
 
 .PHONY: demo test codegen avr bench clean
 
+# --no-compile: pip would byte-compile all ~7000 modules of the
+# dependencies (a third of a fresh clone's install); Python compiles the
+# few hundred a run imports on first use and keeps them in __pycache__.
+# The venv's own pip (python3 -m venv's, 23.x here) installs the editable
+# package as it is; upgrading it first cost a few seconds on every clone.
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q --no-compile -e '.[test]'
 	touch $(STAMP)
 
 codegen: $(STAMP)
@@ -25,10 +29,13 @@ demo: $(STAMP)
 	$(BIN)/w2r-codegen gait.yaml
 	$(BIN)/python -m w2r.hil.demo
 
-# Both cores (pytest-xdist); native builds come from the shared, content-keyed
-# cache (~/.cache/w2r), so a fresh clone of unchanged sources rebuilds nothing.
+# Both cores (pytest-xdist); native builds and the codegen corpus's compiles
+# come from the shared, content-keyed cache (~/.cache/w2r), so a fresh clone
+# of unchanged sources rebuilds nothing. worksteal: a worker that runs out
+# takes the tail of the other's queue (tests/conftest.py puts the longest
+# tests first, so that tail is short ones).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 avr:
 	$(MAKE) -C firmware/avr
