@@ -18,6 +18,18 @@ uint64_t byte_due(uint64_t t0, uint64_t credit, uint64_t baud) {
     return baud ? t0 + (BYTE_CREDIT - credit + baud - 1) / baud : UINT64_MAX;
 }
 
+void line_push(uint8_t b) {
+    if (W.tx_ring.empty()) {  // an idle line starts this byte now
+        W.tx_t = W.now;
+        W.tx_credit = 0;
+        W.tx_ring.push(b);
+        link_schedule();
+    } else {
+        W.tx_ring.push(b);
+    }
+    if (W.tx_ring.size() > W.ser.tx_ring_max) W.ser.tx_ring_max = static_cast<uint32_t>(W.tx_ring.size());
+}
+
 void link_schedule() {
     const uint64_t baud = W.baud ? W.baud : W.cfg.baud;
     uint64_t due = UINT64_MAX;
@@ -120,15 +132,7 @@ size_t HardwareSerial::write(uint8_t b) {
         ++W.ser.tx_overflows;  // the real core would busy-wait here
         return 0;
     }
-    if (W.tx_ring.empty()) {  // an idle line starts this byte now
-        W.tx_t = W.now;
-        W.tx_credit = 0;
-        W.tx_ring.push(b);
-        link_schedule();
-    } else {
-        W.tx_ring.push(b);
-    }
-    if (W.tx_ring.size() > W.ser.tx_ring_max) W.ser.tx_ring_max = static_cast<uint32_t>(W.tx_ring.size());
+    line_push(b);
     return 1;
 }
 

@@ -147,15 +147,7 @@ void w2r_hil_usart_tx(uint8_t b) {
         ++W.ser.tx_overflows;  // the transmit buffer was full (DREIF clear)
         return;
     }
-    if (W.tx_ring.empty()) {  // an idle line starts this byte now
-        W.tx_t = W.now;
-        W.tx_credit = 0;
-        W.tx_ring.push(b);
-        link_schedule();
-    } else {
-        W.tx_ring.push(b);
-    }
-    if (W.tx_ring.size() > W.ser.tx_ring_max) W.ser.tx_ring_max = static_cast<uint32_t>(W.tx_ring.size());
+    line_push(b);
 }
 
 uint8_t w2r_hil_usart_rx(void) {

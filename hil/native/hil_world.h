@@ -184,7 +184,10 @@ bool twin_active();
 void twin_reset();
 void twin_step(uint64_t t, bool inputs_changed);
 
-// The serial link (hil_serial.cpp).
+// The serial link (hil_serial.cpp). line_push: a byte into the transmit
+// buffer (the shim's ring or USART3's two bytes; the caller checked room),
+// starting the line if it was idle.
+void line_push(uint8_t b);
 void link_schedule();
 void serial_sync();
 inline void serial_update() {
