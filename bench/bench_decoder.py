@@ -46,18 +46,21 @@ def capture(layout, n_frames: int, seed: int = 7) -> bytes:
     from w2r.host.framing import Encoder
     rnd = random.Random(seed)
     enc = Encoder(layout)
-    tel_fields = layout["messages"]["telemetry"]["fields"]
-    n_ctr = len(layout["counters"])
+    names = [f[0] for f in layout["messages"]["telemetry"]["fields"]]
     # A few hundred distinct telemetry frames reused: generating 10^6 frames
-    # with Python's struct would dominate the bench's own run time.
+    # with Python's struct would dominate the bench's own run time. Values
+    # by field name (a field the layout gains is 0, a counter k % 50).
     templates = []
     for k in range(997):
-        vals = [k * 10, 2, 2, 4 + k % 3, 0, k % 1000, rnd.randint(-18000, 18000), -(k // 100), -2880,
-                rnd.randint(-1000, 4500), rnd.randint(-1000, 4500), 4500, 4500,
-                rnd.randint(-150, 150), rnd.randint(-150, 150)]
-        vals += [rnd.randint(-8000, 8000) for _ in range(6)] + [420, 0, 0, 0, 0] + [k % 50] * n_ctr
-        assert len(vals) == len(tel_fields)
-        templates.append(vals)
+        v = {"t_ms": k * 10, "mode": 2, "req_mode": 2, "state": 4 + k % 3, "t_state_ms": k % 1000,
+             "theta_cdeg": rnd.randint(-18000, 18000), "turns": -(k // 100), "omega_ddps": -2880,
+             "front_cdeg": rnd.randint(-1000, 4500), "rear_cdeg": rnd.randint(-1000, 4500),
+             "front_target_cdeg": 4500, "rear_target_cdeg": 4500,
+             "front_duty": rnd.randint(-150, 150), "rear_duty": rnd.randint(-150, 150),
+             "max_loop_us": 420, "homed": 3}
+        for axis in ("ax", "ay", "az", "gx", "gy", "gz"):
+            v[axis] = rnd.randint(-8000, 8000)
+        templates.append([v.get(n, k % 50 if n.startswith("ctr_") else 0) for n in names])
     parts = []
     for i in range(n_frames):
         if i % 100 == 37:
