@@ -89,6 +89,16 @@ def after_last_escape(screen):
     return ESC.split(screen)[-1].replace("\r", "")
 
 
+def interrupt(term):
+    """Ctrl-C to the tool on the terminal: exit 130, no traceback; (the
+    lines left on the terminal after the bar, its stdout)."""
+    os.killpg(term.proc.pid, signal.SIGINT)
+    rc, stdout = term.finish()
+    assert rc == 130, term.screen
+    assert "Traceback" not in term.screen
+    return after_last_escape(term.screen).strip().splitlines(), stdout
+
+
 def test_first_build_and_a_long_hil_run_show_progress_on_a_terminal_only(tmp_path):
     # An empty build cache: this run builds the firmware natively first.
     env = dict(os.environ, W2R_HIL_CACHE=str(tmp_path / "cache"))
@@ -115,11 +125,8 @@ def test_ctrl_c_during_the_hil_run_progress_is_one_line_exit_130(tmp_path):
     term = OnTerminal(["w2r.hil.cli", "run", "--imu", os.path.join(REC, "roll.csv"), "--loop",
                        "--duration", "3600", "--csv", str(out)])
     term.wait_for("s robot time")
-    os.killpg(term.proc.pid, signal.SIGINT)
-    rc, stdout = term.finish()
-    assert rc == 130, term.screen
-    assert "Traceback" not in term.screen
-    assert after_last_escape(term.screen).strip().splitlines() == ["w2r-hil: interrupted"]
+    lines, stdout = interrupt(term)
+    assert lines == ["w2r-hil: interrupted"]
     assert stdout == "" and os.listdir(tmp_path) == []
 
 
@@ -128,11 +135,8 @@ def test_ctrl_c_during_the_build_progress_leaves_no_half_built_library(tmp_path)
     term = OnTerminal(["w2r.hil.cli", "run", "--imu", os.path.join(REC, "roll.csv"), "--csv",
                        str(tmp_path / "out.csv")], env=dict(os.environ, W2R_HIL_CACHE=str(cache)))
     term.wait_for("native build of the firmware")
-    os.killpg(term.proc.pid, signal.SIGINT)
-    rc, stdout = term.finish()
-    assert rc == 130, term.screen
-    assert "Traceback" not in term.screen
-    assert after_last_escape(term.screen).strip().splitlines() == ["w2r-hil: interrupted"]
+    lines, stdout = interrupt(term)
+    assert lines == ["w2r-hil: interrupted"]
     assert stdout == "" and not (tmp_path / "out.csv").exists()
     # the rendered tables and the model may stay (complete, content-keyed); no library, no temporary
     assert not list(cache.glob("*/libw2r_hil.so")) and not list(cache.glob(".tmp-*"))
@@ -155,11 +159,7 @@ def test_design_search_shows_progress_on_a_terminal_only(tmp_path):
 def test_ctrl_c_during_the_design_search_progress(tmp_path):
     term = OnTerminal(["w2r.codegen.design.cli", "search", "-n", "500000", "-o", str(tmp_path / "d.csv")])
     term.wait_for("designs")
-    os.killpg(term.proc.pid, signal.SIGINT)
-    rc, stdout = term.finish()
-    assert rc == 130, term.screen
-    assert "Traceback" not in term.screen
-    lines = after_last_escape(term.screen).strip().splitlines()
+    lines, stdout = interrupt(term)
     assert len(lines) == 1 and lines[0].startswith("w2r-design: interrupted")
     assert stdout == "" and os.listdir(tmp_path) == []
 
