@@ -84,8 +84,12 @@ estimator:
 pid:
   # Gains in duty (fraction of full PWM) per degree of leg error; the
   # original's 0.03 / 0.02 / 0.001 V per count against 5 V are about these.
-  front: {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2}
-  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2}
+  # deadband_deg: within it of its target a leg is left idle (duty 0, the
+  # driver's brake) with the integral held; 0 = off, the original's PID,
+  # which had none. At most legs.*.tolerance_deg. Written here so a tuned
+  # value has its place in tuned.yaml.
+  front: {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2, deadband_deg: 0}
+  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2, deadband_deg: 0}
 
 loops:
   inner_hz: 1000            # encoder PID; outer loop runs on every IMU sample
@@ -153,7 +157,11 @@ constants:
 # -10 deg stop (as R4's rear does); kd down to 0, the original sketches'
 # derivative (docs/twin.md: kd's one-count kicks are most of the holding
 # duty); output_limit not below safety.stall_effort 0.35, which must stay
-# under it (a lower value makes an invalid spec, not a gait).
+# under it (a lower value makes an invalid spec, not a gait); deadband_deg
+# up to 1.9, one encoder count (0.07 deg) inside the 2 deg tolerance, so a
+# leg pushed out of its band is driven back before it stops counting as
+# reached (holding within the tolerance was ~19 % of a tuned roll's eq. (4)
+# energy, docs/design-analysis.md).
 tunables:
   t_S1_rest: [0.3, 2.0]
   theta_S2: [-60, -10]
@@ -176,6 +184,8 @@ tunables:
   pid.rear.output_limit: [0.36, 0.59]
   pid.front.integral_limit: [0, 0.2]
   pid.rear.integral_limit: [0, 0.2]
+  pid.front.deadband_deg: [0, 1.9]
+  pid.rear.deadband_deg: [0, 1.9]
 
 gaits:
   stop:

@@ -60,6 +60,7 @@ class Pid:
     output_limit: float
     integral_limit: float
     d_window_s: float = 0.004  # derivative window (validate.py says why)
+    deadband_deg: float = 0.0  # no drive within this of the target (0 = off)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import pprint
 from . import board as boards
 from . import protocol
 from .model import LEGS, Model
-from .tunables import f32
+from .tunables import f32, to_native
 from .units import Rounding
 
 TEMPLATES = os.path.join(os.path.dirname(__file__), "templates")
@@ -45,6 +45,11 @@ def build_context(model: Model) -> tuple:
             cdeg_per_count_q16=int(round(100.0 / cpd * 65536)),
             kp=pid.kp, ki=pid.ki, kd=pid.kd, output_limit=pid.output_limit, integral_limit=pid.integral_limit,
             d_window_ticks=max(1, rnd.to_int(f"pid.{leg.name}.d_window_s", pid.d_window_s, model.inner_hz, "ticks")),
+            deadband_deg=pid.deadband_deg,
+            # the device converts the run-time value (Pid::configure); this is
+            # its conversion of the default, bit for bit, for the report
+            deadband_counts=rnd.native(f"pid.{leg.name}.deadband_deg", pid.deadband_deg, round(cpd, 6),
+                                       to_native(pid.deadband_deg, round(cpd, 6)), "counts"),
         ))
     imu = model.imu
     odr = imu.odr_hz

@@ -190,7 +190,16 @@ def finish(p, raws: list, constants: dict, states, legs, fixed_params, guard_pos
             q = by_param[r.name]
             unit, scale, lim, r.default = q.unit, 1.0, (q.lo, q.hi), q.default
             limit_of = "the parameter's range on the device"
-            r.value_pos = p.pos(*r.name.split("."))
+            path = r.name.split(".")
+            parent = p.node(*path[:-1])
+            if not (isinstance(parent, LMap) and path[-1] in parent):
+                # an optional parameter left at its default: w2r-design tune
+                # writes a tuned value where the spec writes the value
+                p.diag.error(r.keypos, f"{where}: the spec does not write {r.name} (its default {q.default:g} "
+                             f"applies); write it, e.g. {path[-1]}: {q.default:g} in {'.'.join(path[:-1])}, "
+                             "so a tuned value has its place")
+                continue
+            r.value_pos = p.pos(*path)
         if r.lo < lim[0] or r.hi > lim[1]:
             p.diag.error(r.rangepos, f"{where} = [{r.lo:g}, {r.hi:g}] goes beyond {limit_of} [{lim[0]:g}, {lim[1]:g}]")
             continue

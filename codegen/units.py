@@ -9,8 +9,12 @@ class Rounding:
         self.items: list = []
 
     def to_int(self, what: str, physical: float, scale: float, unit: str = "") -> int:
+        return self.native(what, physical, scale, int(round(physical * scale)), unit)
+
+    def native(self, what: str, physical: float, scale: float, r: int, unit: str = "") -> int:
+        """Record r, the native value of physical x scale rounded elsewhere
+        (e.g. the device's float conversion), when it is not exact."""
         native = physical * scale
-        r = int(round(native))
         if abs(native - r) > 1e-9 * max(1.0, abs(native)):
             back = r / scale
             err = (back - physical) / physical * 100 if physical else 0.0

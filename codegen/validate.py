@@ -98,6 +98,11 @@ SCHEMA = {
         # smoothed more but changed the twin's rolling: a heavier robot no
         # longer rolled slower (tests/test_twin_gait.py). 0.001 s = no filter.
         "d_window_s": F("float", required=False, default=0.004, lo=0.001, hi=0.032, unit="s"),
+        # Within this many degrees of its target the leg is not driven (duty
+        # 0, the driver's idle) and the integral is held (w2r_pid.h). Holding
+        # a reached leg against the ground's load was ~19 % of a tuned
+        # roll's eq. (4) energy (docs/design-analysis.md). 0 = off.
+        "deadband_deg": F("float", required=False, default=0.0, lo=0, hi=20, unit="deg"),
     }) for name in LEGS}),
     "loops": F("map", fields={"inner_hz": F("int", lo=1000, hi=4000, unit="Hz")}),
     "safety": F("map", fields={
@@ -409,7 +414,7 @@ def _pids(p: _Pass, clean: dict):
                      f"({duty * 255:.3g} of 255 PWM steps): the legs' motors could not overcome their gearbox friction")
     for name in LEGS:
         c = clean.get("pid", {}).get(name)
-        if not c or len(c) < 6:
+        if not c or len(c) < 7:
             out.append(None)
             continue
         bad = False
@@ -435,8 +440,18 @@ def _pids(p: _Pass, clean: dict):
             p.diag.error(p.pos("pid", name, "integral_limit"),
                          f"pid.{name}.integral_limit = {c['integral_limit']:g} exceeds its output_limit = {c['output_limit']:g}")
             bad = True
+        leg = clean.get("legs", {}).get(name) or {}
+        tol = leg.get("tolerance_deg")
+        if tol is not None and c["deadband_deg"] > tol:
+            # A leg idling inside the band must count as reached (|error| <=
+            # tolerance), or a state waiting for {name}_reached would wait
+            # for ever with the motor off.
+            p.diag.error(p.pos("pid", name, "deadband_deg"),
+                         f"pid.{name}.deadband_deg = {c['deadband_deg']:g} exceeds legs.{name}.tolerance_deg = {tol:g}: "
+                         f"a leg left idle inside the band would never count as reached")
+            bad = True
         out.append(None if bad else Pid(c["kp"], c["ki"], c["kd"], c["output_limit"], c["integral_limit"],
-                                        c["d_window_s"]))
+                                        c["d_window_s"], c["deadband_deg"]))
     return out
 
 
@@ -1013,6 +1028,9 @@ def _params(clean, pids, estimator):
         for f, hi, unit in (("kp", 2, "1/deg"), ("ki", 5, "1/(deg s)"), ("kd", 0.1, "s/deg"),
                             ("output_limit", clean["motor_driver"]["duty_limit"], "duty"), ("integral_limit", 1, "duty")):
             out.append(Param(f"pid.{name}.{f}", 0.0, float(hi), float(getattr(pid, f)), unit))
+        # the device range-checks a set value against the same bound as the spec's
+        out.append(Param(f"pid.{name}.deadband_deg", 0.0, float(clean["legs"][name]["tolerance_deg"]),
+                         float(pid.deadband_deg), "deg"))
     out.append(Param("estimator.tau_s", 0.001, 10.0, float(estimator["tau_s"]), "s"))
     return tuple(out)
 

@@ -279,8 +279,8 @@ def nesting_variants(text: str):
     yield "alias-self", text + "\nbogus: &r [*r]\n"
     yield "alias-self-map", text + "\nbogus: &m {a: *m}\n"
     yield "alias-ok", text.replace("  front: {kp: 0.16", "  front: &pid {kp: 0.16").replace(
-        "  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2}", "  rear: *pid")
-    yield "alias-undefined", text.replace("  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2}",
+        "  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2, deadband_deg: 0}", "  rear: *pid")
+    yield "alias-undefined", text.replace("  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2, deadband_deg: 0}",
                                           "  rear: *nothing")
     yield "merge-key", text.replace("  rear:  {kp: 0.16, ki: 0.11,", "  rear:  {<<: {kp: 1}, ki: 0.11,")
     for levels in (2, 4, 7):

@@ -118,7 +118,7 @@ CASES = [
     ("pid-all-zero", sub("front: {kp: 0.16, ki: 0.11, kd: 0.0055", "front: {kp: 0, ki: 0, kd: 0"), "  front: {kp: 0,",
      "pid.front: kp and ki are both 0"),
     ("duty-0.01", sub("duty_limit: 0.59", "duty_limit: 0.01"), "duty_limit:", "motor_driver.duty_limit = 0.01 is below 0.1"),
-    ("output-limit-0.05", sub("output_limit: 0.59, integral_limit: 0.2}\n  rear", "output_limit: 0.05, integral_limit: 0.05}\n  rear"),
+    ("output-limit-0.05", sub("output_limit: 0.59, integral_limit: 0.2, deadband_deg: 0}\n  rear", "output_limit: 0.05, integral_limit: 0.05}\n  rear"),
      "  front: {kp", "pid.front.output_limit = 0.05 is below 0.1"),
     ("counts-per-rev-4", sub("counts_per_rev: 9818    #", "counts_per_rev: 4       #"), "counts_per_rev: 4",
      "legs.front.counts_per_rev = 4 gives 0.0111 counts per degree: the 2 deg tolerance band is narrower than one encoder count"),
@@ -220,7 +220,7 @@ def test_nesting_limit_is_exact():
 
 def test_yaml_aliases_within_bounds_still_work(tmp_path, default_spec_text):
     text = default_spec_text.replace("  front: {kp: 0.16", "  front: &pid {kp: 0.16").replace(
-        "  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2}", "  rear: *pid")
+        "  rear:  {kp: 0.16, ki: 0.11, kd: 0.0055, output_limit: 0.59, integral_limit: 0.2, deadband_deg: 0}", "  rear: *pid")
     spec = tmp_path / "gait.yaml"
     spec.write_text(text)
     model = load_spec(str(spec))

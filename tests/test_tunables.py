@@ -40,13 +40,19 @@ def tmodel(tspec):
 
 def test_tunables_become_parameters_after_the_fixed_ones(tmodel):
     names = [p.name for p in tmodel.params]
-    assert names[:11][-1] == "estimator.tau_s"
-    assert names[11:] == K_NAMES
+    # six per leg (kp, ki, kd, output_limit, integral_limit, deadband_deg), then tau
+    assert names[:13][-1] == "estimator.tau_s" and names[5] == "pid.front.deadband_deg"
+    assert names[13:] == K_NAMES
     by = {t.name: t for t in tmodel.tunables}
     assert (by["theta_S2"].kind, by["theta_S2"].unit, by["theta_S2"].slot) == ("const", "deg", 1)
     assert (by["t_S1_rest"].unit, by["t_S1_rest"].default) == ("s", 1.0)
     assert by["gaits.roll.states.S2.targets.front"].kind == "target"
     assert by["pid.front.kp"].kind == "param" and by["pid.front.kp"].slot == -1
+    db = by["pid.rear.deadband_deg"]
+    assert (db.kind, db.unit, db.lo, db.hi, db.default) == ("param", "deg", 0.0, 1.9, 0.0)
+    # the device's range: up to the leg's tolerance_deg
+    q = tmodel.params[names.index("pid.rear.deadband_deg")]
+    assert (q.lo, q.hi, q.default, q.unit) == (0.0, 2.0, 0.0, "deg")
     p = tmodel.params[names.index("theta_S2")]
     assert (p.lo, p.hi, p.default) == (-60.0, -10.0, -30.0)
 
@@ -65,7 +71,7 @@ def test_guards_read_tunable_constants_from_the_k_table(tmodel, tspec):
     assert s2["target_k"] == [6, 7]
     # untuned guards keep their literals
     assert "(s.theta_G < -2000L)" in tables
-    assert "K_PARAM_FIRST = 11" in files["w2r_gait.h"]
+    assert "K_PARAM_FIRST = 13" in files["w2r_gait.h"]
 
 
 def test_an_untuned_constant_is_inlined(tmp_path, default_spec_text):
@@ -109,6 +115,11 @@ T_CORPUS = [
      "goes beyond legs.front.range_deg [-10, 45]"),
     ("param-beyond-device-range", "  pid.front.kp: [0.05, 0.5]", "  pid.front.kp: [0.05, 2.5]", "[0.05, 2.5]",
      "goes beyond the parameter's range on the device [0, 2]"),
+    ("deadband-beyond-tolerance", "  pid.front.deadband_deg: [0, 1.9]", "  pid.front.deadband_deg: [0, 2.5]", "[0, 2.5]",
+     "tunables.pid.front.deadband_deg = [0, 2.5] goes beyond the parameter's range on the device [0, 2]"),
+    ("deadband-not-written", "integral_limit: 0.2, deadband_deg: 0}\n  rear", "integral_limit: 0.2}\n  rear",
+     "pid.front.deadband_deg: [", "tunables.pid.front.deadband_deg: the spec does not write pid.front.deadband_deg "
+     "(its default 0 applies); write it, e.g. deadband_deg: 0 in pid.front"),
     ("const-beyond-signal-range", "  theta_S1: [-180, -120]", "  theta_S1: [-190, -120]", "[-190, -120]",
      "goes beyond the range of theta_G [-180, 180]"),
     ("hold-target", "S2.targets.front: [0, 45]", "S2.targets.front: [0, 45]\n  gaits.stop.states.STOP.targets.rear: [0, 1]",

@@ -43,6 +43,32 @@ struct Script {
 
 static Script sc;
 
+// Every target is inside the leg's range, whatever the legs' counts (a
+// leg pushed past its stop, a corrupted count): the PID's update() takes
+// the target as it is.
+static void targets_clamped_to_range() {
+    GaitEngine eng;
+    for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
+        CHECK(eng.target(i) >= cfg::LEGS[i].min_counts && eng.target(i) <= cfg::LEGS[i].max_counts);
+    }
+    int32_t wild[cfg::LEG_COUNT] = {cfg::LEGS[0].max_counts + 5000, cfg::LEGS[1].min_counts - 5000};
+    eng.start(0, wild);  // STOP holds the legs where they are: clamped
+    CHECK_EQ(eng.target(0), cfg::LEGS[0].max_counts);
+    CHECK_EQ(eng.target(1), cfg::LEGS[1].min_counts);
+    int32_t wild2[cfg::LEG_COUNT] = {-2000000000L, 2000000000L};
+    eng.rehold(wild2);
+    CHECK_EQ(eng.target(0), cfg::LEGS[0].min_counts);
+    CHECK_EQ(eng.target(1), cfg::LEGS[1].max_counts);
+    // the tunable targets' K slots: whatever they hold, entry clamps it
+    for (uint8_t k = 0; k < K_COUNT; ++k) eng.set_k(k, (k & 1) ? 2000000000L : -2000000000L);
+    for (uint8_t st = 0; st < STATE_COUNT; ++st) {
+        eng.enter(st, 0, wild2);
+        for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
+            CHECK(eng.target(i) >= cfg::LEGS[i].min_counts && eng.target(i) <= cfg::LEGS[i].max_counts);
+        }
+    }
+}
+
 // Leg angles for the guards: floor(counts * cdeg_per_count_q16 / 2^16)
 // with counts clamped to +-32767, for every count and several factors
 // (the spec's, small, large).
@@ -62,6 +88,7 @@ static void counts_to_cdeg_exact() {
 }
 
 int main() {
+    targets_clamped_to_range();
     w2r_gait_trace = trace;
     sc.counts[0] = 123;
     sc.counts[1] = -45;

@@ -1,6 +1,7 @@
 // PID: the step response on a simple leg plant converges without overshoot
 // beyond the spec's tolerance; the integral does not wind up under
-// saturation; gain changes are bumpless; targets are clamped.
+// saturation; gain changes are bumpless; the deadband idles a leg near its
+// target with the integral held.
 #include "check.h"
 #include "w2r_config.h"
 #include "w2r_estimator.h"  // round_to_i32, for the reference
@@ -23,6 +24,7 @@ public:
     int32_t kp_q12() const { return kp_q12_; }
     int32_t ki_q20() const { return ki_q20_; }
     int32_t kd_q12() const { return kd_q12_; }
+    int32_t deadband() const { return db_; }
 
 private:
     int32_t kp_q12_, ki_q20_, kd_q12_;
@@ -33,6 +35,7 @@ private:
     int32_t steps_[64];  // per-tick differences, newest last (the derivative window)
     int32_t n_;
     int32_t last_err_;
+    int32_t db_;
     int16_t out_lim_;
     int16_t out_;
     bool primed_;
@@ -66,7 +69,7 @@ using namespace ref;
 RefPid::RefPid()
     : kp_q12_(0), ki_q20_(0), kd_q12_(0), e_cap_p_(ERR_CAP), e_cap_i_(ERR_CAP), d_cap_(ERR_CAP),
       i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0), prev_meas_(0), n_(1), last_err_(0),
-      out_lim_(0), out_(0), primed_(false) {}
+      db_(0), out_lim_(0), out_(0), primed_(false) {}
 
 void RefPid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     const float pwm_per_deg = (float)cfg::PWM_MAX / leg.counts_per_deg;  // duty 1.0 = PWM_MAX
@@ -93,6 +96,10 @@ void RefPid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
 
     min_counts_ = leg.min_counts;
     max_counts_ = leg.max_counts;
+    // deadband: round half up in float, at most the leg's tolerance
+    float db = g.deadband_deg * leg.counts_per_deg + 0.5f;
+    db_ = db >= 1.0f ? (int32_t)floorf(db) : 0;
+    if (db_ > leg.tolerance_counts) db_ = leg.tolerance_counts;
 
     if (primed_) {
         // Bumpless: whatever the proportional term gained or lost with the
@@ -130,6 +137,10 @@ int16_t RefPid::update(int32_t target_counts, int32_t measured) {
     int32_t dm = clamp32(moved, -d_cap_, d_cap_);
     prev_meas_ = measured;
     last_err_ = e;
+    if (db_ > 0 && e >= -db_ && e <= db_) {  // idle; the integral as it was
+        out_ = 0;
+        return 0;
+    }
 
     int32_t p = kp_q12_ * clamp32(e, -e_cap_p_, e_cap_p_);
     int32_t d = kd_q12_ * dm;
@@ -219,16 +230,17 @@ static void no_windup_while_saturated() {
     p.blocked = true;
     Pid r;
     r.configure(cfg::PIDS[0], L);
+    const int32_t far = (int32_t)(30.0f * L.counts_per_deg);  // inside the range: update() takes it as it is
     for (int i = 0; i < 2000; ++i) {
-        int dd = r.update(800, p.counts(L));
+        int dd = r.update(far, p.counts(L));
         p.step(dd, DT);
     }
     p.blocked = false;
     int32_t peak = 0;
     for (int i = 0; i < 3000; ++i) {
         int32_t c = p.counts(L);
-        if (c - 800 > peak) peak = c - 800;
-        p.step(r.update(800, c), DT);
+        if (c - far > peak) peak = c - far;
+        p.step(r.update(far, c), DT);
     }
     CHECK(peak <= L.tolerance_counts);
 }
@@ -258,8 +270,6 @@ static void clamps() {
     const cfg::LegCfg& L = cfg::LEGS[0];
     Pid pid;
     pid.configure(cfg::PIDS[0], L);
-    CHECK_EQ(pid.clamp_target(100000), L.max_counts);
-    CHECK_EQ(pid.clamp_target(-100000), L.min_counts);
     // Output limit is the smaller of the parameter and DUTY_LIMIT_PWM.
     cfg::PidCfg g = cfg::PIDS[0];
     g.output_limit = 0.1f;
@@ -350,6 +360,8 @@ static cfg::PidCfg rnd_gains() {
     g.kd = rnd_f(0, wild ? 5.0f : 0.1f);
     g.output_limit = rnd_f(0, wild ? 1.0f : 0.59f);
     g.integral_limit = rnd_f(0, 1.0f);
+    // half the runs without a band; beyond the tolerance too (clamped to it)
+    g.deadband_deg = (rnd() & 1) ? 0.0f : rnd_f(0, wild ? 5.0f : 2.0f);
     switch (rnd() % 8) {
         case 0: g.kp = 0; break;
         case 1: g.ki = 0; break;
@@ -362,7 +374,7 @@ static cfg::PidCfg rnd_gains() {
 }
 
 static void matches_reference() {
-    long steps = 0, saturated = 0, inside = 0;
+    long steps = 0, saturated = 0, inside = 0, banded = 0;
     for (int run = 0; run < 400; ++run) {
         // The spec's legs first, then derivative windows from 1 tick to the longest kept.
         cfg::LegCfg L = cfg::LEGS[run % cfg::LEG_COUNT];
@@ -376,6 +388,7 @@ static void matches_reference() {
         CHECK_EQ(pid.ki_q20(), ref.ki_q20());
         CHECK_EQ(pid.kd_q12(), ref.kd_q12());
         CHECK_EQ(pid.output_limit(), ref.output_limit());
+        CHECK_EQ(pid.deadband_counts(), ref.deadband());
         int32_t meas = rnd_i(L.min_counts, L.max_counts), target = rnd_i(L.min_counts, L.max_counts);
         for (int i = 0; i < 1500; ++i) {
             uint32_t r = rnd() % 1000;
@@ -394,7 +407,8 @@ static void matches_reference() {
                 pid.reset();
                 ref.reset();
             }
-            int16_t a = pid.update(target, meas), b = ref.update(target, meas);
+            // the gait engine's clamp (its targets are in range), the reference's own
+            int16_t a = pid.update(ref.clamp_target(target), meas), b = ref.update(target, meas);
             CHECK_EQ(a, b);
             CHECK_EQ(pid.integral_q20(), ref.integral_q20());
             if (a != b || pid.integral_q20() != ref.integral_q20()) {
@@ -404,10 +418,13 @@ static void matches_reference() {
             ++steps;
             if (a == pid.output_limit() || a == -pid.output_limit()) ++saturated;
             else ++inside;
+            int32_t e = ref.clamp_target(target) - meas;
+            if (pid.deadband_counts() > 0 && e >= -pid.deadband_counts() && e <= pid.deadband_counts()) ++banded;
         }
     }
-    printf("  matches the reference: %ld steps (%ld saturated, %ld inside the limits)\n", steps, saturated, inside);
-    CHECK(saturated > 1000 && inside > 1000);
+    printf("  matches the reference: %ld steps (%ld saturated, %ld inside the limits, %ld in a deadband)\n", steps,
+           saturated, inside, banded);
+    CHECK(saturated > 1000 && inside > 1000 && banded > 1000);
 }
 
 // P only, every error from -ERR_CAP to +ERR_CAP: hits the rounding ties
@@ -439,6 +456,85 @@ static void rounding_sweep() {
     CHECK(ties > 100);
 }
 
+// The deadband (pid.<leg>.deadband_deg): converted to counts as w2r-codegen
+// reports it; within it the output is 0 and the integral neither grows nor
+// is cleared; outside it the PID is the one without a band, integral and
+// all; a band of 0 is no band (zero error still outputs the integral).
+static void deadband() {
+    const cfg::LegCfg& L = cfg::LEGS[0];
+    cfg::PidCfg g = cfg::PIDS[0];
+    g.kd = 0;  // the derivative term left out, so each output below is P + I
+    g.deadband_deg = 1.5f;
+    Pid pid;
+    pid.configure(g, L);
+    const int32_t db = (int32_t)floorf(1.5f * L.counts_per_deg + 0.5f);
+    CHECK_EQ(pid.deadband_counts(), db);
+    CHECK(db > 1 && db <= L.tolerance_counts);
+    // A load the P term cannot hold: half a band outside it, below the
+    // clamp, so the integral builds up.
+    const int32_t target = 300;
+    for (int i = 0; i < 400; ++i) pid.update(target, target - (db + db / 2));
+    int32_t held = pid.integral_q20();
+    CHECK(held > 0);
+    // Inside the band, both edges included: idle, the integral held.
+    for (int32_t e = -db; e <= db; ++e) {
+        for (int k = 0; k < 50; ++k) CHECK_EQ(pid.update(target, target - e), 0);
+        CHECK_EQ(pid.last_output(), 0);
+        CHECK_EQ(pid.integral_q20(), held);
+    }
+    // One count outside: P + the held integral (plus this tick's step).
+    int d = pid.update(target, target - (db + 1));
+    CHECK(d > 0);
+    int32_t expect = (pid.kp_q12() * (db + 1) + (pid.integral_q20() >> 8) + 2048) >> 12;
+    CHECK_EQ(d, expect > pid.output_limit() ? pid.output_limit() : expect);
+    CHECK(pid.integral_q20() >= held);
+    int dn = pid.update(target, target + db + 1);
+    CHECK(dn != 0);
+    // At most the leg's tolerance: an idle leg inside the band is reached.
+    g.deadband_deg = 20.0f;
+    pid.configure(g, L);
+    CHECK_EQ(pid.deadband_counts(), L.tolerance_counts);
+    // Below half a count: no band.
+    g.deadband_deg = 0.4f / L.counts_per_deg;
+    pid.configure(g, L);
+    CHECK_EQ(pid.deadband_counts(), 0);
+    // Off: zero error still outputs the integral a load needs.
+    g.deadband_deg = 0;
+    Pid off;
+    off.configure(g, L);
+    for (int i = 0; i < 400; ++i) off.update(target, target - (db + db / 2));
+    CHECK(off.update(target, target) > 0);
+    // A band set at run time on a running leg: idle at once (a configure
+    // keeps the integral), and back off it drives again.
+    g.deadband_deg = 1.5f;
+    off.configure(g, L);
+    CHECK_EQ(off.update(target, target), 0);
+    g.deadband_deg = 0;
+    off.configure(g, L);
+    CHECK(off.update(target, target) > 0);
+    printf("  deadband 1.5 deg = %ld counts: idle inside, integral held at %ld\n", (long)db, (long)held);
+}
+
+// A step response with the band: the leg settles inside it and the motor
+// is left idle, where without a band it holds with a small duty.
+static void deadband_step_response() {
+    const cfg::LegCfg& L = cfg::LEGS[0];
+    cfg::PidCfg g = cfg::PIDS[0];
+    g.deadband_deg = 1.5f;
+    Pid pid;
+    pid.configure(g, L);
+    Plant p;
+    const int32_t target = (int32_t)(22.0f * L.counts_per_deg);
+    int d = 0;
+    for (int i = 0; i < (int)(3.0 / DT); ++i) {
+        d = pid.update(target, p.counts(L));
+        p.step(d, DT);
+    }
+    int32_t e = target - p.counts(L);
+    CHECK(e <= pid.deadband_counts() && e >= -pid.deadband_counts());
+    CHECK_EQ(d, 0);
+}
+
 int main() {
     // 22 deg, the open stop, the closed stop (in the spec's counts: they
     // depend on its encoder decoding)
@@ -449,6 +545,8 @@ int main() {
     derivative_on_measurement_and_bumpless();
     clamps();
     creeping_leg_is_smooth();
+    deadband();
+    deadband_step_response();
     matches_reference();
     rounding_sweep();
     return test_report("pid");

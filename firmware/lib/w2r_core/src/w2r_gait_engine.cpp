@@ -13,6 +13,9 @@ GaitEngine::GaitEngine() : state_(gait::INITIAL_STATE), from_(gait::INITIAL_STAT
 }
 
 void GaitEngine::set_target(uint8_t leg, int32_t counts) {
+    // Every target the PID sees passes here: its update() relies on it.
+    const cfg::LegCfg& L = cfg::LEGS[leg];
+    counts = clamp_i32(counts, L.min_counts, L.max_counts);
     target_[leg] = counts;
     target_cdeg_[leg] = sat_i16(counts_to_cdeg(counts, cfg::LEGS[leg].cdeg_per_count_q16));
 }
@@ -38,10 +41,9 @@ void GaitEngine::enter(uint8_t st, uint32_t now_ms, const int32_t* counts) {
         }
     }
     for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
-        const cfg::LegCfg& L = cfg::LEGS[i];
         int32_t t = S.target_k[i] >= 0 ? k_[S.target_k[i]]
                     : S.target_counts[i] == gait::TARGET_HOLD ? (counts ? counts[i] : 0) : (int32_t)S.target_counts[i];
-        set_target(i, clamp_i32(t, L.min_counts, L.max_counts));
+        set_target(i, t);
     }
 }
 
@@ -49,8 +51,7 @@ void GaitEngine::rehold(const int32_t* counts) {
     const gait::State& S = gait::STATES[state_];
     for (uint8_t i = 0; i < cfg::LEG_COUNT; ++i) {
         if (S.target_counts[i] != gait::TARGET_HOLD) continue;
-        const cfg::LegCfg& L = cfg::LEGS[i];
-        set_target(i, clamp_i32(counts[i], L.min_counts, L.max_counts));
+        set_target(i, counts[i]);
     }
 }
 

@@ -32,12 +32,14 @@ int8_t Params::pid_leg(uint8_t id) {
         case cfg::PARAM_PID_FRONT_KD:
         case cfg::PARAM_PID_FRONT_OUTPUT_LIMIT:
         case cfg::PARAM_PID_FRONT_INTEGRAL_LIMIT:
+        case cfg::PARAM_PID_FRONT_DEADBAND_DEG:
             return cfg::LEG_FRONT;
         case cfg::PARAM_PID_REAR_KP:
         case cfg::PARAM_PID_REAR_KI:
         case cfg::PARAM_PID_REAR_KD:
         case cfg::PARAM_PID_REAR_OUTPUT_LIMIT:
         case cfg::PARAM_PID_REAR_INTEGRAL_LIMIT:
+        case cfg::PARAM_PID_REAR_DEADBAND_DEG:
             return cfg::LEG_REAR;
         default:
             return -1;
@@ -52,12 +54,14 @@ cfg::PidCfg Params::pid(uint8_t leg) const {
         g.kd = v_[cfg::PARAM_PID_FRONT_KD];
         g.output_limit = v_[cfg::PARAM_PID_FRONT_OUTPUT_LIMIT];
         g.integral_limit = v_[cfg::PARAM_PID_FRONT_INTEGRAL_LIMIT];
+        g.deadband_deg = v_[cfg::PARAM_PID_FRONT_DEADBAND_DEG];
     } else {
         g.kp = v_[cfg::PARAM_PID_REAR_KP];
         g.ki = v_[cfg::PARAM_PID_REAR_KI];
         g.kd = v_[cfg::PARAM_PID_REAR_KD];
         g.output_limit = v_[cfg::PARAM_PID_REAR_OUTPUT_LIMIT];
         g.integral_limit = v_[cfg::PARAM_PID_REAR_INTEGRAL_LIMIT];
+        g.deadband_deg = v_[cfg::PARAM_PID_REAR_DEADBAND_DEG];
     }
     return g;
 }

@@ -1,5 +1,7 @@
 #include "w2r_pid.h"
 
+#include <math.h>
+
 #include "w2r_estimator.h"  // round_to_i32
 
 namespace w2r {
@@ -40,7 +42,7 @@ inline int16_t clamp16(int16_t v, int16_t cap) { return v < -cap ? (int16_t)-cap
 // on AVR, placed in the high word: no second libgcc call. The unsigned
 // detour keeps the shift defined for negative products; the result is the
 // same int32 k * x either way.
-inline int32_t mul_gain(const Pid::Gain& k, int16_t x) {
+inline __attribute__((always_inline)) int32_t mul_gain(const Pid::Gain& k, int16_t x) {
     int32_t r = (int32_t)x * (int32_t)k.lo;
     if (k.hi) r += (int32_t)((uint32_t)(uint16_t)(int16_t)(x * k.hi) << 16);
     return r;
@@ -48,7 +50,7 @@ inline int32_t mul_gain(const Pid::Gain& k, int16_t x) {
 }  // namespace
 
 Pid::Pid()
-    : i_q20_(0), i_lim_q20_(0), min_counts_(0), max_counts_(0),
+    : i_q20_(0), i_lim_q20_(0), db_(0), db_span_(0),
       prev_meas_(0), d_sum_(0), d_n_(1), d_idx_(0), primed_(false), lim_q12_(0), sat_q12_(-2048), e_cap_p_((int16_t)ERR_CAP), e_cap_i_((int16_t)ERR_CAP),
       d_cap_((int16_t)ERR_CAP), last_err_(0), out_lim_(0), out_(0), neg_i_lim_q20_(0), neg_lim_q12_(0),
       neg_sat_q12_(2048) {
@@ -91,8 +93,16 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     e_cap_i_ = cap_for(ki_q20(), i_lim_q20_ > 0 ? i_lim_q20_ : 1);
     neg_i_lim_q20_ = -i_lim_q20_;
 
-    min_counts_ = leg.min_counts;
-    max_counts_ = leg.max_counts;
+    // Degrees to counts as w2r-codegen reports the default's conversion
+    // (floorf(v * scale + 0.5f), Params::to_native); at most the leg's
+    // tolerance, so a leg idle inside the band counts as reached (the spec
+    // and the parameter's range already say so; this holds it for any value).
+    float db = g.deadband_deg * leg.counts_per_deg + 0.5f;
+    int32_t dbc = db >= 1.0f ? (int32_t)floorf(db) : 0;  // also NaN
+    if (dbc > leg.tolerance_counts) dbc = leg.tolerance_counts;
+    if (dbc > ERR_CAP) dbc = ERR_CAP;
+    db_ = (int16_t)dbc;
+    db_span_ = dbc > 0 ? (uint16_t)(2 * dbc + 1) : 0;
 
     if (primed_) {
         // Bumpless: whatever the proportional term gained or lost with the
@@ -112,8 +122,6 @@ void Pid::reset() {
     primed_ = false;
 }
 
-int32_t Pid::clamp_target(int32_t t) const { return clamp32(t, min_counts_, max_counts_); }
-
 int16_t Pid::update(int32_t target_counts, int32_t measured) {
     // clamp32(measured, +-MEAS_CAP) with one unsigned range test on the
     // common (in range) path instead of two signed compares.
@@ -127,15 +135,22 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
         for (uint8_t i = 0; i < d_n_; ++i) d_hist_[i] = 0;
         primed_ = true;
     }
-    int16_t e = (int16_t)clamp32(clamp_target(target_counts) - measured, -ERR_CAP, ERR_CAP);
-    int16_t step = (int16_t)clamp32(measured - prev_meas_, -D_STEP_CAP, D_STEP_CAP);
+    // The target is in the leg's range already: GaitEngine::set_target,
+    // its one source, clamps it once per state entry, not here every tick.
+    int16_t e = (int16_t)clamp32(target_counts - measured, -ERR_CAP, ERR_CAP);
+    int16_t dstep = (int16_t)clamp32(measured - prev_meas_, -D_STEP_CAP, D_STEP_CAP);
     prev_meas_ = measured;
     // measured now - measured d_n_ ticks ago (each tick's share capped).
-    d_sum_ = (int16_t)(d_sum_ + step - d_hist_[d_idx_]);
-    d_hist_[d_idx_] = step;
+    d_sum_ = (int16_t)(d_sum_ + dstep - d_hist_[d_idx_]);
+    d_hist_[d_idx_] = dstep;
     if (++d_idx_ >= d_n_) d_idx_ = 0;
     int16_t dm = clamp16(d_sum_, d_cap_);
     last_err_ = e;
+    // |e| <= db_: idle, the integral held (w2r_pid.h says why).
+    if ((uint16_t)(e + db_) < db_span_) {
+        out_ = 0;
+        return 0;
+    }
 
     int32_t base = mul_gain(kp_, clamp16(e, e_cap_p_)) - mul_gain(kd_, dm);
 
@@ -183,5 +198,6 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
     out_ = out;
     return out;
 }
+
 
 }  // namespace w2r

@@ -23,7 +23,21 @@
 //   - bumpless: a target change keeps the integral and the derivative
 //     memory; a gain change moves the integral by the change in the
 //     proportional term, so the output does not jump;
-//   - targets are clamped to the leg's mechanical range.
+//   - targets come in the leg's mechanical range: GaitEngine::set_target
+//     clamps each when it is set (a state entry), so update() does not pay
+//     two int32 compares and eight loads for it every tick;
+//   - deadband (pid.<leg>.deadband_deg, in counts from configure(); 0 =
+//     off): while |error| <= the band the output is 0, the driver's idle
+//     (brake by default), and the integral is held, neither grown nor
+//     cleared. Held, because it is what the leg needed against its load
+//     when it entered the band: leaving the band the output starts where it
+//     was instead of from the P term alone, so a loaded leg does not sag a
+//     full band's worth further while the integral rebuilds, and a band
+//     entered and left many times per revolution does not pump the
+//     integral's windup/rebuild cycle. The derivative window keeps
+//     counting inside the band, so the rate is current when the leg
+//     leaves it. One unsigned compare per update decides it, and a band
+//     of 0 never matches, so a spec without a band runs as before.
 // The integral gain is per nominal tick: a late tick integrates one tick's
 // worth (overruns are counted by the scheduler, not compensated).
 //
@@ -58,9 +72,10 @@ public:
     // the motor was off and the loop must start fresh).
     void reset();
 
+    // target_counts must lie in the leg's range (GaitEngine::set_target
+    // clamps every target it holds).
     int16_t update(int32_t target_counts, int32_t measured_counts);
 
-    int32_t clamp_target(int32_t target_counts) const;
     int16_t output_limit() const { return out_lim_; }
     int16_t last_output() const { return out_; }
     int32_t integral_q20() const { return i_q20_; }
@@ -70,6 +85,7 @@ public:
     int32_t ki_q20() const { return ki_.value(); }
     int32_t kd_q12() const { return kd_.value(); }  // per count of the window's difference
     uint8_t d_window() const { return d_n_; }
+    int16_t deadband_counts() const { return db_; }
 
     // A native gain (0..2^24) kept as its 16-bit halves, split once in
     // configure(): update() multiplies by each half (see mul_gain).
@@ -86,7 +102,12 @@ public:
 private:
     Gain kp_, ki_, kd_;
     int32_t i_q20_, i_lim_q20_;
-    int32_t min_counts_, max_counts_;
+    // Deadband: |e| <= db_ is (uint16_t)(e + db_) < db_span_ with db_span_
+    // = 2 db_ + 1, or 0 (never true) when the band is off. Early, inside the
+    // AVR's 64-byte displacement reach (placed last, the test cost the tick
+    // ~60 cycles in pointer arithmetic).
+    int16_t db_;
+    uint16_t db_span_;
     int32_t prev_meas_;
     // Derivative window: the last d_n_ per-tick differences (each capped at
     // D_STEP_CAP, so their sum fits int16) and their running sum.
