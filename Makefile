@@ -7,14 +7,16 @@ STAMP   := $(VENV)/.installed
 
 .PHONY: demo test codegen avr bench clean
 
-# --no-compile: pip would byte-compile all ~7000 modules of the
-# dependencies (a third of a fresh clone's install); Python compiles the
-# few hundred a run imports on first use and keeps them in __pycache__.
-# The venv's own pip (python3 -m venv's, 23.x here) installs the editable
-# package as it is; upgrading it first cost a few seconds on every clone.
+# uv (from PyPI, into the venv) installs the package and its dependencies:
+# about 3 s from its cache against pip's 20 s, most of which was pip
+# unpacking and writing the same 350 MB one file at a time. uv does not
+# byte-compile (Python compiles the few hundred modules a run imports on
+# first use and keeps them in __pycache__). pip stays in the venv for
+# `pip wheel` and for users who prefer it.
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --no-compile -e '.[test]'
+	$(BIN)/pip install -q --no-compile 'uv>=0.4,<1'
+	$(BIN)/uv pip install -q --python $(BIN)/python -e '.[test]'
 	touch $(STAMP)
 
 codegen: $(STAMP)
@@ -29,13 +31,17 @@ demo: $(STAMP)
 	$(BIN)/w2r-codegen gait.yaml
 	$(BIN)/python -m w2r.hil.demo
 
-# Both cores (pytest-xdist); native builds and the codegen corpus's compiles
-# come from the shared, content-keyed cache (~/.cache/w2r), so a fresh clone
-# of unchanged sources rebuilds nothing. worksteal: a worker that runs out
-# takes the tail of the other's queue (tests/conftest.py puts the longest
-# tests first, so that tail is short ones).
+# pytest-xdist with one worker more than the machine has cores: a third of
+# the suite waits on emulated serial devices, Dask clusters and pseudo-
+# terminals that run in real time, and the extra worker fills those waits
+# (on 2 cores: 94 s against 114 s with 2 workers, 98 s with 4). Native
+# builds and the codegen corpus's compiles come from the shared, content-
+# keyed cache (~/.cache/w2r), so a fresh clone of unchanged sources
+# rebuilds nothing. worksteal: a worker that runs out takes the tail of
+# another's queue (tests/conftest.py puts the longest tests first, so that
+# tail is short ones).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto --dist worksteal
+	$(BIN)/python -m pytest -q -n $$(( $$(nproc) + 1 )) --dist worksteal
 
 avr:
 	$(MAKE) -C firmware/avr

@@ -270,7 +270,9 @@ def _interrupt_when(cmd, marker, tmp_path):
         while marker not in log.read_text() and p.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
         assert p.poll() is None and marker in log.read_text(), log.read_text()
-        time.sleep(2.0)       # the workers are inside a trial now
+        # the workers are inside their first trial now: loading the spec and
+        # the twin alone takes them longer than this
+        time.sleep(0.5)
         os.killpg(p.pid, signal.SIGINT)
         _, err = p.communicate(timeout=120)
     finally:
