@@ -56,6 +56,7 @@ bench: $(STAMP)
 	@$(BIN)/python bench/bench_hil.py
 	@$(BIN)/python bench/bench_decoder.py
 	@$(BIN)/python bench/bench_design.py
+	@$(BIN)/python bench/bench_suite.py
 
 clean:
 	rm -rf $(VENV) build
