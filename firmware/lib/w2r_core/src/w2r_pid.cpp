@@ -42,7 +42,7 @@ inline int16_t clamp16(int16_t v, int16_t cap) { return v < -cap ? (int16_t)-cap
 // on AVR, placed in the high word: no second libgcc call. The unsigned
 // detour keeps the shift defined for negative products; the result is the
 // same int32 k * x either way.
-inline __attribute__((always_inline)) int32_t mul_gain(const Pid::Gain& k, int16_t x) {
+inline int32_t mul_gain(const Pid::Gain& k, int16_t x) {
     int32_t r = (int32_t)x * (int32_t)k.lo;
     if (k.hi) r += (int32_t)((uint32_t)(uint16_t)(int16_t)(x * k.hi) << 16);
     return r;
@@ -138,11 +138,11 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
     // The target is in the leg's range already: GaitEngine::set_target,
     // its one source, clamps it once per state entry, not here every tick.
     int16_t e = (int16_t)clamp32(target_counts - measured, -ERR_CAP, ERR_CAP);
-    int16_t dstep = (int16_t)clamp32(measured - prev_meas_, -D_STEP_CAP, D_STEP_CAP);
+    int16_t step = (int16_t)clamp32(measured - prev_meas_, -D_STEP_CAP, D_STEP_CAP);
     prev_meas_ = measured;
     // measured now - measured d_n_ ticks ago (each tick's share capped).
-    d_sum_ = (int16_t)(d_sum_ + dstep - d_hist_[d_idx_]);
-    d_hist_[d_idx_] = dstep;
+    d_sum_ = (int16_t)(d_sum_ + step - d_hist_[d_idx_]);
+    d_hist_[d_idx_] = step;
     if (++d_idx_ >= d_n_) d_idx_ = 0;
     int16_t dm = clamp16(d_sum_, d_cap_);
     last_err_ = e;
@@ -198,6 +198,5 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
     out_ = out;
     return out;
 }
-
 
 }  // namespace w2r

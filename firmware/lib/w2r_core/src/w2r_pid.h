@@ -104,8 +104,8 @@ private:
     int32_t i_q20_, i_lim_q20_;
     // Deadband: |e| <= db_ is (uint16_t)(e + db_) < db_span_ with db_span_
     // = 2 db_ + 1, or 0 (never true) when the band is off. Early, inside the
-    // AVR's 64-byte displacement reach (placed last, the test cost the tick
-    // ~60 cycles in pointer arithmetic).
+    // AVR's 64-byte displacement reach: placed last, their loads took
+    // pointer arithmetic and the inner tick 44 cycles more (1821 vs 1777).
     int16_t db_;
     uint16_t db_span_;
     int32_t prev_meas_;
