@@ -8,15 +8,19 @@ STAMP   := $(VENV)/.installed
 .PHONY: demo test codegen avr bench clean
 
 # uv (from PyPI, into the venv) installs the package and its dependencies:
-# about 3 s from its cache against pip's 20 s, most of which was pip
-# unpacking and writing the same 350 MB one file at a time. uv does not
-# byte-compile (Python compiles the few hundred modules a run imports on
-# first use and keeps them in __pycache__). pip stays in the venv for
-# `pip wheel` and for users who prefer it.
+# about 2 s from its cache against pip's 20 s, most of which was pip
+# unpacking and writing the same 350 MB one file at a time. The venv starts
+# without pip (ensurepip's own install took 3 s): the interpreter's pip puts
+# uv in it, or, where that interpreter has none, the venv's ensurepip does.
+# uv does not byte-compile (Python compiles the few hundred modules a run
+# imports on first use and keeps them in __pycache__). pip is installed
+# last, for `pip wheel` and for users who prefer it.
+UV_REQ := 'uv>=0.4,<1'
 $(STAMP): pyproject.toml
-	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --no-compile 'uv>=0.4,<1'
-	$(BIN)/uv pip install -q --python $(BIN)/python -e '.[test]'
+	$(PY) -m venv --without-pip $(VENV)
+	$(PY) -m pip --python $(BIN)/python install -q --no-compile $(UV_REQ) 2>/dev/null \
+	  || { $(BIN)/python -m ensurepip -q && $(BIN)/python -m pip install -q --no-compile $(UV_REQ); }
+	$(BIN)/uv pip install -q --python $(BIN)/python -e '.[test]' pip
 	touch $(STAMP)
 
 codegen: $(STAMP)
