@@ -18,15 +18,34 @@ import tempfile
 INTERRUPTED = 130
 
 
-def guard(prog: str, fn, *args, **kwargs) -> int:
-    """Run ``fn(*args, **kwargs)``; Ctrl-C becomes one line and exit 130."""
+def guard(prog: str, fn, argv=None) -> int:
+    """Run ``fn(argv)``; Ctrl-C becomes one line and exit 130.
+
+    ``argv`` None is the process's own command line (a console script,
+    ``python -m``): once ``fn`` has returned, the outcome is decided, its
+    files are complete and it has been said, so Ctrl-C is ignored for the
+    rest of the process. That rest is the interpreter's teardown (atexit
+    hooks, then module cleanup, after Python has put SIGINT's default
+    action back), where a Ctrl-C printed a traceback from an atexit hook or
+    killed the process by the signal (exit -2, nothing said). A caller that
+    passes its own argv (a test, a script calling main) keeps its Ctrl-C."""
     try:
-        return fn(*args, **kwargs)
+        status = fn(argv)
     except KeyboardInterrupt:
         # A second Ctrl-C while we say goodbye must not raise a traceback.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         interrupted(prog)
         return INTERRUPTED
+    if argv is None:
+        _ignore_sigint()
+    return status
+
+
+def _ignore_sigint() -> None:
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:      # not the main thread: nothing to hold
+        pass
 
 
 def interrupted(prog: str, detail: str = "") -> None:

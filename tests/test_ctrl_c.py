@@ -277,3 +277,32 @@ def test_design_contour(tmp_path):
     rc, so, se = ctrl_c(p)
     assert_interrupted("w2r-design", rc, se)
     assert os.listdir(tmp_path) == []
+
+
+TEARDOWN = r"""
+import atexit, os, signal, sys, time
+# registered first, so it runs last: in the interpreter's teardown, after
+# the command has said its outcome (what a late Ctrl-C at a terminal hits)
+atexit.register(lambda: (os.kill(os.getpid(), signal.SIGINT), time.sleep(0.2)))
+import runpy
+sys.argv = [sys.argv[1]] + sys.argv[2:]
+runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.parametrize("tool, args", [
+    ("w2r-codegen", ["gait.yaml", "-o", "{tmp}/gen", "-q"]),
+    ("w2r-design", ["contour", "gait.yaml", "-o", "{tmp}/c.png"]),
+    ("w2r-hil", ["run", "--imu", "hil/recordings/upright.csv", "--duration", "1", "--csv", "{tmp}/o.csv"]),
+])
+def test_ctrl_c_in_the_teardown_after_the_outcome_changes_nothing(tmp_path, tool, args):
+    # A Ctrl-C that lands once the command has finished (its files written,
+    # its outcome said) but before the process is gone: the exit status and
+    # the output stay those of the finished command, with no traceback.
+    argv = [a.format(tmp=tmp_path) for a in args]
+    r = subprocess.run([sys.executable, "-c", TEARDOWN, TOOLS[tool], *argv], cwd=ROOT, capture_output=True,
+                       text=True, timeout=HANG_S)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr and "KeyboardInterrupt" not in r.stderr, r.stderr
+    assert r.stderr == "", r.stderr
+    assert os.listdir(tmp_path)
