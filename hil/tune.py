@@ -427,27 +427,8 @@ class DaskRunner:
         finally:
             if old is not None:
                 signal.signal(signal.SIGINT, old)
-            global _DASK_USED
-            _DASK_USED = True
         if got:
             raise KeyboardInterrupt
-
-
-_DASK_USED = False
-
-
-def quiet_teardown() -> None:
-    """Once a command that ran Dask has decided and said its outcome: ignore
-    Ctrl-C for the rest of the process. Its teardown (distributed's and
-    multiprocessing's atexit hooks, then the interpreter's, which restores
-    SIGINT's default action before it frees the modules) takes a moment,
-    and a Ctrl-C there killed the process by the signal (exit -2) instead
-    of leaving the status the command had reported (0, 2 or 130). Only
-    after Dask: a process that did not start a cluster (a test calling the
-    CLI's main in-process) keeps its Ctrl-C."""
-    if _DASK_USED:
-        import signal
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def search(spec_path, dims, scenarios, gait, objective, trials, seed, runner, duration_s=DEFAULT_DURATION_S,

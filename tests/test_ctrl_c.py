@@ -294,6 +294,9 @@ runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
     ("w2r-codegen", ["gait.yaml", "-o", "{tmp}/gen", "-q"]),
     ("w2r-design", ["contour", "gait.yaml", "-o", "{tmp}/c.png"]),
     ("w2r-hil", ["run", "--imu", "hil/recordings/upright.csv", "--duration", "1", "--csv", "{tmp}/o.csv"]),
+    # after a LocalCluster: distributed's and multiprocessing's atexit hooks run before this one
+    ("w2r-design", ["tune", "gait.yaml", "--trials", "2", "--scenario", "flat", "--duration", "5", "--workers", "2",
+                    "-o", "{tmp}/t.yaml"]),
 ])
 def test_ctrl_c_in_the_teardown_after_the_outcome_changes_nothing(tmp_path, tool, args):
     # A Ctrl-C that lands once the command has finished (its files written,

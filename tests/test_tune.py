@@ -309,7 +309,6 @@ def test_ctrl_c_while_the_local_cluster_closes_waits_for_the_close_then_interrup
     # was left to distributed's atexit hook (10 s more) and a Ctrl-C in the
     # teardown could kill the tool by the signal.
     from w2r.hil import tune as tune_mod
-    monkeypatch.setattr(tune_mod, "_DASK_USED", False)   # this test process keeps its Ctrl-C
     runner = tune_mod.DaskRunner(workers=1)
     cluster = runner.cluster
     close = cluster.close

@@ -219,19 +219,17 @@ def _main(argv=None) -> int:
         return int(exc.code or 0) if exc.code in (0, None) else 2
     verbs = {"contour": cmd_contour, "metrics": cmd_metrics, "search": cmd_search, "suggest": cmd_suggest,
              "tune": cmd_tune}
+    # Once the outcome is said, a Ctrl-C in the process's teardown (Dask's
+    # and multiprocessing's atexit hooks among it) changes it no more:
+    # cli_common.guard.
     try:
-        try:
-            return verbs[args.verb](args)
-        except UserError as exc:
-            print(f"w2r-design: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt:
-            print("w2r-design: interrupted; nothing written", file=sys.stderr)
-            return 130
-    finally:
-        # the outcome is said: a Ctrl-C in a Dask process's teardown changes it no more
-        if "w2r.hil.tune" in sys.modules:
-            sys.modules["w2r.hil.tune"].quiet_teardown()
+        return verbs[args.verb](args)
+    except UserError as exc:
+        print(f"w2r-design: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("w2r-design: interrupted; nothing written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
