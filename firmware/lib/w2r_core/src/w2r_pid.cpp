@@ -1,8 +1,7 @@
 #include "w2r_pid.h"
 
-#include <math.h>
-
 #include "w2r_estimator.h"  // round_to_i32
+#include "w2r_params.h"     // Params::to_native
 
 namespace w2r {
 
@@ -97,8 +96,7 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     // (floorf(v * scale + 0.5f), Params::to_native); at most the leg's
     // tolerance, so a leg idle inside the band counts as reached (the spec
     // and the parameter's range already say so; this holds it for any value).
-    float db = g.deadband_deg * leg.counts_per_deg + 0.5f;
-    int32_t dbc = db >= 1.0f ? (int32_t)floorf(db) : 0;  // also NaN
+    int32_t dbc = g.deadband_deg > 0.0f ? Params::to_native(g.deadband_deg, leg.counts_per_deg) : 0;  // also NaN
     if (dbc > leg.tolerance_counts) dbc = leg.tolerance_counts;
     if (dbc > ERR_CAP) dbc = ERR_CAP;
     db_ = (int16_t)dbc;
