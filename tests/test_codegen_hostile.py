@@ -6,10 +6,10 @@ generate C++ that did not compile now compile."""
 import os
 import re
 import subprocess
-import sys
 
 import pytest
 
+from codegen_runs import codegen
 from test_codegen_compile import PROBE
 from toolchains import require_tool
 from w2r.codegen import guards, load_spec, yamlsrc
@@ -136,8 +136,7 @@ def test_rejected_with_one_positioned_sentence(tmp_path, default_spec_text, case
     spec = tmp_path / "gait.yaml"
     spec.write_text(text, encoding="utf-8")
     out = tmp_path / "gen"
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
-                       capture_output=True, text=True, timeout=120)
+    r = codegen(spec, "-o", out)
     assert r.returncode == 2, r.stderr[-2000:]
     assert not out.exists() and r.stdout == "" and "Traceback" not in r.stderr
     errors = [m for m in (re.match(rf"{re.escape(str(spec))}:(\d+):(\d+): (.*)$", l) for l in r.stderr.splitlines()) if m]

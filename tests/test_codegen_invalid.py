@@ -2,10 +2,10 @@
 exit code 2, the exact gait.yaml:LINE:COL, a message a user can act on, and
 nothing written."""
 import os
-import subprocess
-import sys
 
 import pytest
+
+from codegen_runs import codegen
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -112,8 +112,7 @@ def test_invalid_spec(tmp_path, default_spec_text, case):
     spec = tmp_path / "gait.yaml"
     spec.write_text(text)
     out = tmp_path / "gen"
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
-                       capture_output=True, text=True)
+    r = codegen(str(spec), "-o", str(out))
     assert r.returncode == 2, r.stdout + r.stderr
     assert not out.exists(), "nothing may be written for an invalid spec"
     assert r.stdout == ""
@@ -138,8 +137,7 @@ def test_every_error_of_a_run_is_reported(tmp_path, default_spec_text):
     text = text.replace('"theta_G < theta_S3"', '"theta < theta_S3"')
     spec = tmp_path / "gait.yaml"
     spec.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(tmp_path / "g")],
-                       capture_output=True, text=True)
+    r = codegen(str(spec), "-o", str(tmp_path / "g"))
     assert r.returncode == 2
     assert "duty_limit = 1.5" in r.stderr and "odr_hz = 200" in r.stderr and "unknown signal 'theta'" in r.stderr
     assert "3 errors in" in r.stderr
@@ -148,8 +146,7 @@ def test_every_error_of_a_run_is_reported(tmp_path, default_spec_text):
 def test_empty_spec(tmp_path):
     spec = tmp_path / "gait.yaml"
     spec.write_text("# nothing here\n")
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(tmp_path / "g")],
-                       capture_output=True, text=True)
+    r = codegen(str(spec), "-o", str(tmp_path / "g"))
     assert r.returncode == 2 and f"{spec}:1:1: the spec is empty" in r.stderr
 
 
@@ -165,8 +162,7 @@ def test_never_holding_guard_is_a_warning(tmp_path, default_spec_text, guard, fr
     spec = tmp_path / "gait.yaml"
     spec.write_text(text)
     out = tmp_path / "gen"
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
-                       capture_output=True, text=True)
+    r = codegen(str(spec), "-o", str(out))
     assert r.returncode == 0, r.stderr
     line, col = pos_of(text, f'"{guard}"')
     assert f"{spec}:{line}:{col}: warning: gaits.roll.states.S2.transitions[1].when can never hold" in r.stderr
@@ -178,8 +174,7 @@ def _codegen(tmp_path, text):
     spec = tmp_path / "gait.yaml"
     spec.write_text(text)
     out = tmp_path / "gen"
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
-                       capture_output=True, text=True)
+    r = codegen(str(spec), "-o", str(out))
     return spec, out, r
 
 
@@ -221,6 +216,5 @@ def test_counter_read_but_never_incremented_is_a_warning(tmp_path, default_spec_
 
 
 def test_default_spec_has_no_warnings(tmp_path, root):
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", os.path.join(root, "gait.yaml"), "-o",
-                        str(tmp_path / "g")], capture_output=True, text=True)
+    r = codegen(os.path.join(root, "gait.yaml"), "-o", str(tmp_path / "g"))
     assert r.returncode == 0 and r.stderr == ""

@@ -10,6 +10,7 @@ import os
 import pytest
 
 from cli_runs import hil, rows
+from codegen_runs import codegen
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -68,15 +69,12 @@ def test_a_band_beyond_the_tolerance_is_refused_by_the_device(tmp_path):
 
 
 def test_codegen_reports_the_band_in_counts_as_the_device_converts_it(tmp_path, default_spec_text):
-    import subprocess
-    import sys
     text = default_spec_text.replace("integral_limit: 0.2, deadband_deg: 0}\n  rear",
                                      "integral_limit: 0.2, deadband_deg: 1.5}\n  rear", 1)
     assert text != default_spec_text
     spec = tmp_path / "gait.yaml"
     spec.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(tmp_path / "gen")],
-                       capture_output=True, text=True)
+    r = codegen(spec, "-o", tmp_path / "gen")
     assert r.returncode == 0, r.stderr
     # floorf(1.5 x 13.636111 + 0.5) = 20 counts, as Pid::configure computes it
     assert "    pid.front.deadband_deg: 1.5 -> 20 counts (= 1.46669, -2.220 %)" in r.stdout.splitlines()

@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 
+from codegen_runs import codegen as run_codegen
 from test_host_helpers import ROOT, SPEC, read_csv
 from w2r.codegen import load_spec
 from w2r.hil.pytest_plugin import hil_serve  # noqa: F401  (fixture)
@@ -23,9 +24,7 @@ def host(*args, cwd, cache):
 
 
 def codegen(*args, cache, cwd=ROOT):
-    env = dict(os.environ, XDG_CACHE_HOME=str(cache))
-    return subprocess.run([sys.executable, "-m", "w2r.codegen.cli", *map(str, args)], cwd=str(cwd), env=env,
-                          capture_output=True, text=True, timeout=120)
+    return run_codegen(*args, cwd=cwd, env=dict(os.environ, XDG_CACHE_HOME=str(cache)))
 
 
 def test_codegen_stores_the_layout_by_hash(tmp_path):

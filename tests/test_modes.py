@@ -2,10 +2,10 @@
 is one error at the exact FILE:LINE:COL through the real `w2r-codegen`
 (exit 2, nothing written), and a valid program shows in the diagram."""
 import os
-import subprocess
-import sys
 
 import pytest
+
+from codegen_runs import codegen as run_codegen
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLE = os.path.join(ROOT, "examples", "untethered.yaml")
@@ -41,8 +41,7 @@ def codegen(tmp_path, text, *extra, base=None):
     spec = tmp_path / "examples" / "spec.yaml"
     spec.write_text(text)
     out = tmp_path / "gen"
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out), *extra],
-                       capture_output=True, text=True)
+    r = run_codegen(spec, "-o", out, *extra)
     return spec, out, r
 
 
@@ -141,8 +140,7 @@ def test_a_timed_program_may_stop_and_walk_again(tmp_path, example_text):
 
 def test_example_program_is_in_its_diagram(tmp_path):
     d = tmp_path / "u.mmd"
-    r = subprocess.run([sys.executable, "-m", "w2r.codegen.cli", EXAMPLE, "-o", str(tmp_path / "g"),
-                        "--diagram", str(d)], capture_output=True, text=True)
+    r = run_codegen(EXAMPLE, "-o", tmp_path / "g", "--diagram", d)
     assert r.returncode == 0, r.stderr
     assert "warning" not in r.stderr
     text = d.read_text()

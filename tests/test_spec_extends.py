@@ -10,6 +10,8 @@ import sys
 
 import pytest
 
+from codegen_runs import codegen as run_codegen
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLE = os.path.join(ROOT, "examples", "untethered.yaml")
 STOP_MODES = "modes:\n  initial: stop             # the robot holds still until the host asks\n"
@@ -21,7 +23,7 @@ def run(module, *args, cwd=None, timeout=600):
 
 
 def codegen(spec, out, *extra):
-    return run("w2r.codegen.cli", spec, "-o", out, *extra)
+    return run_codegen(spec, "-o", out, *extra)
 
 
 def pos_of(text, marker):

@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+from codegen_runs import codegen
 from test_codegen_invalid import pos_of
 from w2r.codegen import load_spec
 from w2r.codegen.interp import Engine, Inputs
@@ -136,8 +137,7 @@ T_CORPUS = [
 
 
 def _codegen(spec, out):
-    return subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
-                          capture_output=True, text=True)
+    return codegen(spec, "-o", out)
 
 
 @pytest.mark.parametrize("case", T_CORPUS, ids=[c[0] for c in T_CORPUS])

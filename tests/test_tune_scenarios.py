@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from codegen_runs import codegen as run_codegen
 from test_codegen_invalid import pos_of
 from w2r.codegen import load_spec
 from w2r.codegen.render import render_all
@@ -23,8 +24,7 @@ def with_scenarios(text, block):
 
 
 def codegen(spec, out):
-    return subprocess.run([sys.executable, "-m", "w2r.codegen.cli", str(spec), "-o", str(out)],
-                          capture_output=True, text=True)
+    return run_codegen(spec, "-o", out)
 
 
 def tune(*args):
