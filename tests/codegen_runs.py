@@ -37,7 +37,7 @@ def codegen(*args, cwd=None, env=None):
     subprocess.run (env replaces the whole environment), both restored
     afterwards. An exception escaping main (a traceback for the user)
     propagates and fails the test, with what the run printed attached."""
-    argv = [os.fspath(a) if isinstance(a, os.PathLike) else str(a) for a in args]
+    argv = [str(a) for a in args]
     out, err = io.StringIO(), io.StringIO()
     with _cwd(cwd), _environ(env), warnings.catch_warnings(), \
             contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
