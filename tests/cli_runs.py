@@ -1,13 +1,32 @@
-"""The real tools as the twin tests run them: w2r-hil as a subprocess, its
-CSV as rows, and w2r-host analyze of a run from its mode request on."""
+"""The real tools as the twin tests run them: `w2r-hil run` in this process
+(hil_run), other w2r-hil verbs as a subprocess (hil), its CSV as rows, and
+w2r-host analyze of a run from its mode request on."""
 import csv
 import subprocess
 import sys
+
+from codegen_runs import run_main
+from w2r.hil import cli as hil_cli
 
 
 def hil(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "w2r.hil.cli"] + [str(a) for a in args],
                           capture_output=True, text=True, timeout=timeout)
+
+
+def hil_run(*args, cwd=None, env=None):
+    """`w2r-hil run ARGS` through its real entry point in this process, as
+    the CompletedProcess of the process (codegen_runs.run_main; shown the
+    same by tests/test_codegen_runs.py). A fresh interpreter costs a replay
+    ~0.2 s of CPU; the replay itself a few ms.
+
+    Not for --sanitize: the sanitized build needs its runtime preloaded, so
+    main re-executes the interpreter (os.execvpe), which here would replace
+    the test process: those runs stay subprocesses (hil)."""
+    argv = [str(a) for a in args]
+    if "--sanitize" in argv:
+        raise ValueError("w2r-hil run --sanitize re-executes the interpreter: run it as a process (cli_runs.hil)")
+    return run_main(hil_cli.main, ["run", *argv], cwd=cwd, env=env, prog="w2r-hil")
 
 
 def rows(path):
@@ -21,7 +40,7 @@ def analyze_from(spec, t0, duration, tmp_path, taken=False):
     firmware took the request after homing, as a tune trial scores them):
     the analyze result."""
     run = tmp_path / "run.csv"
-    r = hil("run", "--physics", "--gait", spec, "--mode", "roll@%g" % t0, "--duration", duration, "--csv", run)
+    r = hil_run("--physics", "--gait", spec, "--mode", "roll@%g" % t0, "--duration", duration, "--csv", run)
     assert r.returncode == 0, r.stderr
     lines = run.read_text().splitlines()
     kept = [lines[0]] + [x for x in lines[1:] if float(x.split(",", 1)[0]) >= t0]

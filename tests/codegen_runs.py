@@ -1,14 +1,16 @@
-"""`w2r-codegen` run inside the test process: the generator's real entry
-point, ``w2r.codegen.cli.main(argv)``, with stdout and stderr captured, as
-the ``subprocess.CompletedProcess`` that running the console script would
-have given.
+"""A tool run inside the test process: its real entry point (here
+``w2r.codegen.cli.main(argv)``; run_main takes any tool's main, as
+cli_runs.hil_run does for `w2r-hil run`), with stdout and stderr captured,
+as the ``subprocess.CompletedProcess`` that running the console script
+would have given.
 
 A fresh interpreter per run costs about 125 ms of CPU, nearly all start-up
-and imports; the run itself about 13 ms (issue 11). Tests about the
-generator's outcome (exit status, messages, files) use this; tests about
-the process (console script, Ctrl-C, --help, packaging) keep the process.
+and imports; the run itself about 13 ms for the generator, a few ms for a
+`w2r-hil run` replay (issue 11). Tests about a tool's outcome (exit status,
+messages, files) use this; tests about the process (console script,
+Ctrl-C, --help, terminals, ptys, packaging) keep the process.
 tests/test_codegen_runs.py shows both give the same returncode, stdout and
-stderr."""
+stderr (and files) for w2r-codegen and `w2r-hil run`."""
 import contextlib
 import io
 import os
@@ -21,10 +23,9 @@ from w2r.codegen import cli
 # What a fresh interpreter starts with (no -W, no PYTHONWARNINGS): shown on
 # stderr unless ignored here. Without them pytest's own filters would apply
 # (a warning the user sees would go to pytest's summary instead of stderr).
-# Under `python -m w2r.codegen.cli` that module is __main__, whose
-# DeprecationWarnings are shown.
+# Under `python -m PACKAGE.cli` that module is __main__, whose
+# DeprecationWarnings are shown (run_main adds main's module).
 _FRESH_FILTERS = (
-    ("default", DeprecationWarning, "w2r.codegen.cli"),
     ("ignore", DeprecationWarning, ""),
     ("ignore", PendingDeprecationWarning, ""),
     ("ignore", ImportWarning, ""),
@@ -33,28 +34,38 @@ _FRESH_FILTERS = (
 
 
 def codegen(*args, cwd=None, env=None):
-    """Run ``w2r-codegen ARGS`` in this process; cwd and env as for
-    subprocess.run (env replaces the whole environment), both restored
-    afterwards. An exception escaping main (a traceback for the user)
-    propagates and fails the test, with what the run printed attached."""
-    argv = [str(a) for a in args]
+    """Run ``w2r-codegen ARGS`` in this process (see run_main)."""
+    return run_main(cli.main, args, cwd=cwd, env=env, prog="w2r-codegen")
+
+
+def run_main(main, argv, cwd=None, env=None, prog=None):
+    """``main(argv)``, a tool's real entry point, in this process, as the
+    CompletedProcess of its console script ``prog`` (default: main's
+    module) with the same argv: stdout and stderr captured, the status
+    sys.exit(main(argv)) gives (SystemExit raised inside included). cwd and
+    env as for subprocess.run (env replaces the whole environment), both
+    restored afterwards. An exception escaping main (a traceback for the
+    user) propagates and fails the test, with what the run printed attached."""
+    argv = [str(a) for a in argv]
+    prog = prog or main.__module__
     out, err = io.StringIO(), io.StringIO()
     with _cwd(cwd), _environ(env), warnings.catch_warnings(), \
             contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         warnings.resetwarnings()
-        for action, category, module in _FRESH_FILTERS:
+        filters = (("default", DeprecationWarning, main.__module__),) + _FRESH_FILTERS
+        for action, category, module in filters:
             warnings.filterwarnings(action, category=category, module=module, append=True)
         warnings.showwarning = _show_on_stderr
         try:
-            code = cli.main(argv)
+            code = main(argv)
         except SystemExit as exc:       # argparse (usage, --help, --version)
             code = exc.code
         except Exception as exc:
-            exc.add_note(f"w2r-codegen {' '.join(argv)} raised; it had printed\n--- stdout\n{out.getvalue()}"
+            exc.add_note(f"{prog} {' '.join(argv)} raised; it had printed\n--- stdout\n{out.getvalue()}"
                          f"--- stderr\n{err.getvalue()}")
             raise
         status = exit_status(code, err)
-    return subprocess.CompletedProcess(["w2r-codegen", *argv], status, out.getvalue(), err.getvalue())
+    return subprocess.CompletedProcess([prog, *argv], status, out.getvalue(), err.getvalue())
 
 
 def _show_on_stderr(message, category, filename, lineno, file=None, line=None):

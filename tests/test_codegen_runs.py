@@ -139,3 +139,112 @@ def test_exit_status_is_the_interpreters(code):
     p = subprocess.run([sys.executable, "-S", "-c", f"import sys; sys.exit({code!r})"], capture_output=True, text=True)
     err = io.StringIO()
     assert (exit_status(code, err), err.getvalue()) == (p.returncode, p.stderr)
+
+
+# ------------------------------------------------------------ w2r-hil run
+
+REC = os.path.join(ROOT, "hil", "recordings", "roll.csv")
+
+# id: expected exit status (as above: no case compares two empty outcomes)
+HIL_CASES = {
+    "replay": 0,                 # the transitions and the summary on stdout, the CSV
+    "physics": 0,                # the twin's summary lines and ground-truth columns
+    "req-mode-log": 0,           # exit 0 with a note on stderr (modes from the req_mode column)
+    "relative-in-cwd-env": 0,    # relative paths under cwd=, env= as a call site passes them
+    "missing-recording": 2,
+    "bad-option": 2,             # argparse: one line and exit 2 through SystemExit
+    "bad-gait": 2,               # the spec's diagnostics
+    "unwritable-csv": 1,         # the emulation's own failure
+}
+
+
+def _hil_case(name, tmp_path, spec_text):
+    """(argv after `run`, cwd, env, prepare) as _case gives them."""
+    out = tmp_path / "out.csv"
+    cwd, env = None, None
+    argv = ["--imu", REC, "--csv", out]
+    if name == "physics":
+        argv = ["--physics", "--mode", "roll", "--duration", "1", "--csv", out]
+    elif name == "req-mode-log":
+        # the bundled recording without its '# modes:' line, the requests in a column instead
+        log = tmp_path / "log.csv"
+        lines = [x for x in open(REC, encoding="utf-8").read().splitlines() if not x.startswith("# modes:")]
+        head = next(i for i, x in enumerate(lines) if x.startswith("t_s,"))
+        body = [x + "," + ("stop" if float(x.split(",", 1)[0]) < 1 else "roll") for x in lines[head + 1:]]
+        log.write_text("\n".join(lines[:head] + [lines[head] + ",req_mode"] + body) + "\n", encoding="utf-8")
+        argv = ["--imu", log, "--csv", out]
+    elif name == "relative-in-cwd-env":
+        shutil.copyfile(REC, tmp_path / "rec.csv")
+        cwd, env = tmp_path, dict(os.environ, W2R_MJCF_CACHE=str(tmp_path / "mjcf"))
+        argv = ["--imu", "rec.csv", "--csv", "out.csv", "--quiet"]
+    elif name == "missing-recording":
+        argv = ["--imu", tmp_path / "nope.csv", "--csv", out]
+    elif name == "bad-option":
+        argv = ["--imu", REC, "--csv", out, "--frobnicate"]
+    elif name == "bad-gait":
+        spec = tmp_path / "gait.yaml"
+        spec.write_text(spec_text.replace("  duty_limit: 0.59", "  duty_limit: 1.5"), encoding="utf-8")
+        argv = ["--imu", REC, "--gait", spec, "--csv", out]
+    elif name == "unwritable-csv":
+        argv = ["--imu", REC, "--csv", tmp_path / "no" / "such" / "dir" / "out.csv"]
+    argv = [str(a) for a in argv]
+
+    def prepare():
+        for made in os.listdir(tmp_path):
+            if made not in ("log.csv", "rec.csv", "gait.yaml"):
+                path = tmp_path / made
+                shutil.rmtree(path) if path.is_dir() else path.unlink()
+    return argv, cwd, env, prepare
+
+
+def _process_state():
+    """What a run in this process must leave as it found it."""
+    import gc
+    import signal
+    state = {"gc": (gc.isenabled(), gc.get_freeze_count()), "cwd": os.getcwd(), "env": dict(os.environ),
+             "argv": list(sys.argv), "fds": sorted(os.listdir("/proc/self/fd")),
+             "signals": {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGPIPE)}}
+    if "matplotlib" in sys.modules:
+        import matplotlib
+        import matplotlib.pyplot as plt
+        state["figures"] = plt.get_fignums()
+        # the backend is chosen once (Agg, files only) by whichever draws first
+        state["rc"] = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
+    return state
+
+
+@pytest.mark.parametrize("name", list(HIL_CASES))
+def test_in_process_hil_run_is_the_process(tmp_path, default_spec_text, name):
+    from cli_runs import hil_run
+    argv, cwd, env, prepare = _hil_case(name, tmp_path, default_spec_text)
+    before = _process_state()
+    prepare()
+    r = hil_run(*argv, cwd=cwd, env=env)
+    after = _process_state()
+    if "rc" in after and "rc" not in before:
+        before.update(figures=[], rc=after["rc"])   # matplotlib imported by this run: nothing open
+    assert after == before, "the run left the test process changed"
+    got = (r.returncode, r.stdout, r.stderr)
+    wrote = _files(tmp_path)
+    assert r.returncode == HIL_CASES[name], r.stderr
+    if r.returncode:
+        assert r.stderr.startswith("w2r-hil") and "Traceback" not in r.stderr, r.stderr
+        assert r.stdout == "" and not [p for p in wrote if p.endswith("out.csv")]
+    else:
+        assert r.stdout.count("\n") >= (0 if "--quiet" in argv else 1)
+        assert any(p.endswith("out.csv") for p in wrote) and b"t_s," in wrote[
+            next(p for p in wrote if p.endswith("out.csv"))][:5]
+    assert bool(r.stderr) == (name not in ("replay", "physics", "relative-in-cwd-env")), r.stderr
+    prepare()
+    want = _process([sys.executable, "-m", "w2r.hil.cli", "run"], argv, cwd, env)
+    assert got == want, f"in-process {got!r}\npython -m w2r.hil.cli {want!r}"
+    assert _files(tmp_path) == wrote
+    if name == "physics":
+        assert "twin: from " in r.stdout and b"world_x_m" in wrote["out.csv"]
+
+
+def test_hil_run_refuses_sanitize():
+    # main would exec the interpreter under the ASan runtime: over the test process
+    from cli_runs import hil_run
+    with pytest.raises(ValueError, match="--sanitize"):
+        hil_run("--sanitize", "--imu", REC, "--csv", "/dev/null")
