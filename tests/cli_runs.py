@@ -1,17 +1,12 @@
-"""The real tools as the twin tests run them: `w2r-hil run` in this process
-(hil_run), other w2r-hil verbs as a subprocess (hil), its CSV as rows, and
-w2r-host analyze of a run from its mode request on."""
+"""The real tools as the twin tests run them: `w2r-hil run` through its
+entry point in this process, its CSV as rows, and w2r-host analyze of a run
+from its mode request on."""
 import csv
 import subprocess
 import sys
 
 from codegen_runs import run_main
 from w2r.hil import cli as hil_cli
-
-
-def hil(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "w2r.hil.cli"] + [str(a) for a in args],
-                          capture_output=True, text=True, timeout=timeout)
 
 
 def hil_run(*args, cwd=None, env=None):
@@ -22,10 +17,10 @@ def hil_run(*args, cwd=None, env=None):
 
     Not for --sanitize: the sanitized build needs its runtime preloaded, so
     main re-executes the interpreter (os.execvpe), which here would replace
-    the test process: those runs stay subprocesses (hil)."""
+    the test process: those runs stay subprocesses."""
     argv = [str(a) for a in args]
     if "--sanitize" in argv:
-        raise ValueError("w2r-hil run --sanitize re-executes the interpreter: run it as a process (cli_runs.hil)")
+        raise ValueError("w2r-hil run --sanitize re-executes the interpreter: run it as a process")
     return run_main(hil_cli.main, ["run", *argv], cwd=cwd, env=env, prog="w2r-hil")
 
 

@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+from cli_runs import hil_run
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 REC = os.path.join(ROOT, "hil", "recordings", "roll.csv")   # 8.449 s long
 
@@ -45,8 +47,10 @@ HIL = [
 @pytest.mark.parametrize("args,fragment", HIL, ids=[" ".join(a) for a, _ in HIL])
 def test_hil_numbers(tmp_path, args, fragment):
     out = tmp_path / "out.csv"
-    extra = ["--csv", out] if args[0] == "run" else []
-    r = run("w2r.hil.cli", args[0], "--imu", REC, *extra, *args[1:])
+    if args[0] == "run":
+        r = hil_run("--imu", REC, "--csv", out, *args[1:], cwd=ROOT)
+    else:   # serve stays a process (it would serve on a pty)
+        r = run("w2r.hil.cli", args[0], "--imu", REC, *args[1:])
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and fragment in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert r.stdout == "" and not out.exists()
@@ -99,7 +103,7 @@ PHYSICS = [
 @pytest.mark.parametrize("args,fragment", PHYSICS, ids=[" ".join(a) for a, _ in PHYSICS])
 def test_hil_physics_numbers(tmp_path, args, fragment):
     out = tmp_path / "out.csv"
-    r = run("w2r.hil.cli", "run", "--physics", "--csv", out, *args)
+    r = hil_run("--physics", "--csv", out, *args, cwd=ROOT)
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and fragment in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not out.exists()

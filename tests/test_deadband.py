@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from cli_runs import hil, rows
+from cli_runs import hil_run, rows
 from codegen_runs import codegen
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -36,8 +36,8 @@ def runs(tmp_path_factory):
     out = {}
     for name, sets in (("off", []), ("band", ["--set", f"pid.front.deadband_deg={BAND_DEG}",
                                                "--set", f"pid.rear.deadband_deg={BAND_DEG}"])):
-        r = hil("run", "--physics", "--gait", SPEC, "--mode", "roll@0.1", "--duration", "4",
-                "--csv", d / f"{name}.csv", *sets)
+        r = hil_run("--physics", "--gait", SPEC, "--mode", "roll@0.1", "--duration", "4",
+                    "--csv", d / f"{name}.csv", *sets)
         assert r.returncode == 0, r.stderr
         out[name] = (d / f"{name}.csv", r)
     return out
@@ -61,7 +61,7 @@ def test_with_the_band_the_robot_still_rolls_without_a_fault(runs):
 
 def test_a_band_beyond_the_tolerance_is_refused_by_the_device(tmp_path):
     out = tmp_path / "x.csv"
-    r = hil("run", "--imu", REC, "--gait", SPEC, "--csv", out, "--set", "pid.front.deadband_deg=2.5")
+    r = hil_run("--imu", REC, "--gait", SPEC, "--csv", out, "--set", "pid.front.deadband_deg=2.5")
     assert r.returncode == 2
     assert r.stderr.strip() == ("w2r-hil: --set pid.front.deadband_deg=2.5: the device refused it as out of range; "
                                 "it stays 0")

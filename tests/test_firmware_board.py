@@ -4,11 +4,10 @@ SPI bus that never completes (issue 10)."""
 
 import ctypes
 import os
-import subprocess
-import sys
 
 import pytest
 
+from cli_runs import hil_run
 from w2r.codegen import load_spec
 from w2r.hil import build as hilbuild
 from w2r.hil.device import Device, config_from_spec
@@ -145,9 +144,8 @@ def test_after_a_watchdog_reset_identify_says_watchdog(spec):
 
 def test_cli_spi_hang_reports_the_watchdog_reset(tmp_path):
     out = tmp_path / "hang.csv"
-    p = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--imu", os.path.join(RECORDINGS, "walk.csv"),
-                        "--fault", "spi-hang@2", "--duration", "3", "--csv", str(out)],
-                       capture_output=True, text=True, cwd=ROOT)
+    p = hil_run("--imu", os.path.join(RECORDINGS, "walk.csv"), "--fault", "spi-hang@2", "--duration", "3",
+                "--csv", out, cwd=ROOT)
     assert p.returncode == 0, p.stderr
     assert "watchdog:" in p.stdout and "reset" in p.stdout
     lines = out.read_text().splitlines()

@@ -2,8 +2,6 @@
 recordings, determinism, faults, mechanical range, differential against the
 reference interpreter, and the sanitizer build."""
 
-import contextlib
-import io
 import os
 import subprocess
 import sys
@@ -12,8 +10,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from cli_runs import hil_run
 from w2r.codegen.interp import Engine, Inputs
-from w2r.hil import cli
 from w2r.hil.recording import load
 from w2r.hil.session import Emulator, load_model, replay
 
@@ -140,29 +138,22 @@ def test_legs_stay_in_the_mechanical_range_and_the_link_is_clean(spec, name):
     assert len(ts) == pytest.approx(100 * load(rec_path(name)).duration_s, abs=3)
 
 
-def cli_run(args):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main(args)
-    return code, out.getvalue(), err.getvalue()
-
-
 def test_run_is_byte_identical_across_runs(tmp_path):
     outs = []
     for i in range(2):
         csv = tmp_path / ("out%d.csv" % i)
-        code, stdout, _ = cli_run(["run", "--imu", rec_path("rollback"), "--csv", str(csv),
-                                   "--serial-noise", "0.002"])
-        assert code == 0
-        outs.append((csv.read_bytes(), stdout.replace(str(csv), "OUT")))
+        r = hil_run("--imu", rec_path("rollback"), "--csv", csv, "--serial-noise", "0.002")
+        assert r.returncode == 0, r.stderr
+        outs.append((csv.read_bytes(), r.stdout.replace(str(csv), "OUT")))
     assert outs[0] == outs[1]
     assert outs[0][0].count(b"\n") > 500  # ~13 % of frames lost to the noise
 
 
 def test_serial_noise_is_survived_and_counted(tmp_path):
     csv = tmp_path / "noisy.csv"
-    code, stdout, _ = cli_run(["run", "--imu", rec_path("roll"), "--csv", str(csv), "--serial-noise", "0.001"])
-    assert code == 0
+    r = hil_run("--imu", rec_path("roll"), "--csv", csv, "--serial-noise", "0.001")
+    assert r.returncode == 0, r.stderr
+    stdout = r.stdout
     summary = stdout.strip().splitlines()[-1]
     crc = int(summary.split("link: ")[1].split(" crc")[0])
     assert crc > 0, "corrupted frames are detected by the CRC"
@@ -329,5 +320,5 @@ def test_sanitizer_build_runs_bundled_recordings_clean(tmp_path, name):
     assert "runtime error" not in r.stderr and "AddressSanitizer" not in r.stderr
     # Same firmware, same inputs: the sanitized build says exactly the same.
     plain = tmp_path / "plain.csv"
-    assert cli_run(["run", "--imu", rec_path(name), "--csv", str(plain), "--quiet"])[0] == 0
+    assert hil_run("--imu", rec_path(name), "--csv", plain, "--quiet").returncode == 0
     assert csv.read_bytes() == plain.read_bytes()

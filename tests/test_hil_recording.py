@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from cli_runs import hil_run
 from w2r.hil import recording as rec
 from w2r.hil.recording import COLUMNS, RecordingError
 
@@ -171,11 +172,6 @@ def test_walk_recording_stays_near_upright():
 ROW = "0,0,0,1,0,0,0\n"
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run"] + list(args),
-                          capture_output=True, text=True)
-
-
 @pytest.mark.parametrize("text, line, words", [
     (HEADER + "\n" + ROW + "1,0,0,1,0,0," + "9" * (140 * 1024) + "\n", 3, "a field longer than 131072"),
     (HEADER + ",note\n" + ROW.strip() + ",x\n1,0,0,1,0,0,0," + "y" * (130 * 1024) + "\n", 3,
@@ -229,7 +225,7 @@ def test_hostile_input_through_the_cli_exit_2_one_line_no_output(tmp_path, make)
     }
     imu = "/dev/zero" if make == "devzero" else write(tmp_path, texts[make])
     out = tmp_path / "out.csv"
-    r = run_cli("--imu", imu, "--csv", str(out))
+    r = hil_run("--imu", imu, "--csv", str(out))
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and r.stderr.startswith("w2r-hil: %s" % imu), r.stderr[:300]
     assert "Traceback" not in r.stderr
@@ -258,7 +254,7 @@ def test_bulk_parser_and_line_validator_agree_on_bundled_recordings(monkeypatch)
 def telemetry_log(tmp_path, recording="roll.csv", name="log.csv"):
     """A telemetry log exactly as the monitor writes it (same row maker), from the HIL."""
     out = tmp_path / name
-    r = run_cli("--imu", os.path.join(RECORDINGS, recording), "--csv", str(out), "--quiet")
+    r = hil_run("--imu", os.path.join(RECORDINGS, recording), "--csv", str(out), "--quiet")
     assert r.returncode == 0, r.stderr
     return out
 
@@ -274,7 +270,7 @@ def test_a_monitor_log_replays_with_the_modes_of_its_req_mode_column(tmp_path):
     r = rec.load(str(log))
     assert r.modes_from == "req_mode" and r.modes and r.modes[-1][1] == "roll"
     out = tmp_path / "again.csv"
-    run = run_cli("--imu", str(log), "--csv", str(out))
+    run = hil_run("--imu", str(log), "--csv", str(out))
     assert run.returncode == 0, run.stderr
     assert "mode requests from its req_mode column: " in run.stderr
     moves = transitions(run.stdout)
@@ -291,14 +287,14 @@ def test_a_log_spanning_a_restart_replays_the_longest_segment_or_the_chosen_one(
     assert len(r.segments) == 2 and r.segment == 2
     assert r.segments[0][:2] == (2, len(short)) and r.segments[1][0] == len(short) + 1
     assert r.duration_s == pytest.approx(r.segments[1][2])
-    run = run_cli("--imu", str(joined), "--csv", str(tmp_path / "o.csv"))
+    run = hil_run("--imu", str(joined), "--csv", str(tmp_path / "o.csv"))
     assert run.returncode == 0, run.stderr
     assert "2 segments (the device restarted); replaying segment 2, lines %d-%d" % (
         len(short) + 1, len(short) + len(long_) - 1) in run.stderr and "the longest" in run.stderr
-    first = run_cli("--imu", str(joined), "--csv", str(tmp_path / "o1.csv"), "--segment", "1")
+    first = hil_run("--imu", str(joined), "--csv", str(tmp_path / "o1.csv"), "--segment", "1")
     assert first.returncode == 0 and "replaying segment 1, lines 2-%d" % len(short) in first.stderr
     assert transitions(first.stdout) != transitions(run.stdout)
-    bad = run_cli("--imu", str(joined), "--csv", str(tmp_path / "o3.csv"), "--segment", "3")
+    bad = hil_run("--imu", str(joined), "--csv", str(tmp_path / "o3.csv"), "--segment", "3")
     assert bad.returncode == 2 and "there is no segment 3: the log has 2" in bad.stderr
     assert not (tmp_path / "o3.csv").exists()
 

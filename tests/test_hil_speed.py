@@ -4,10 +4,10 @@ the spec cache hands back the model the validator would."""
 
 import os
 import subprocess
-import sys
 
 import pytest
 
+from cli_runs import hil_run
 from w2r.codegen import load_spec
 from w2r.hil import build as hilbuild
 from w2r.hil import session
@@ -54,8 +54,7 @@ def test_cached_model_is_the_validated_one(tmp_path, monkeypatch):
 def test_streamed_csv_is_the_in_memory_log_byte_for_byte(tmp_path, name):
     path = os.path.join(RECORDINGS, name + ".csv")
     out = tmp_path / "out.csv"
-    r = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--imu", path, "--csv", str(out),
-                        "--quiet"], capture_output=True, text=True)
+    r = hil_run("--imu", path, "--csv", out, "--quiet")
     assert r.returncode == 0, r.stderr
     rec = load(path)
     model = load_spec(SPEC)

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from cli_runs import hil, rows
+from cli_runs import hil_run, rows
 
 from w2r.hil.pytest_plugin import hil_serve  # noqa: F401  (fixture)
 
@@ -43,8 +43,8 @@ def first(data, pred):
 
 def test_lost_link_stops_the_robot_within_the_timeout(watchdog_spec, tmp_path):
     out = tmp_path / "lost.csv"
-    r = hil("run", "--imu", UPRIGHT, "--gait", watchdog_spec / "gait.yaml", "--mode", "walk",
-            "--fault", "link-lost@%g" % T_LOST, "--duration", "6", "--csv", out)
+    r = hil_run("--imu", UPRIGHT, "--gait", watchdog_spec / "gait.yaml", "--mode", "walk",
+                "--fault", "link-lost@%g" % T_LOST, "--duration", "6", "--csv", out)
     assert r.returncode == 0, r.stderr
     data = rows(out)
     before = [x for x in data if float(x["t_s"]) < T_LOST]
@@ -63,8 +63,8 @@ def test_lost_link_stops_the_robot_within_the_timeout(watchdog_spec, tmp_path):
 
 def test_heartbeats_keep_a_watched_robot_going(watchdog_spec, tmp_path):
     out = tmp_path / "alive.csv"
-    r = hil("run", "--imu", UPRIGHT, "--gait", watchdog_spec / "gait.yaml", "--mode", "walk",
-            "--duration", "6", "--csv", out)
+    r = hil_run("--imu", UPRIGHT, "--gait", watchdog_spec / "gait.yaml", "--mode", "walk",
+                "--duration", "6", "--csv", out)
     assert r.returncode == 0, r.stderr
     data = rows(out)
     assert all(x["fault"] == "none" for x in data)
@@ -75,8 +75,8 @@ def test_a_robot_that_never_heard_a_host_runs_on(watchdog_spec, tmp_path):
     # The watchdog arms at the first host frame: a link cut from power-up
     # (nobody there) leaves an untethered robot walking.
     out = tmp_path / "alone.csv"
-    r = hil("run", "--imu", UPRIGHT, "--gait", watchdog_spec / "untethered.yaml", "--fault", "link-lost@0",
-            "--duration", "5", "--csv", out)
+    r = hil_run("--imu", UPRIGHT, "--gait", watchdog_spec / "untethered.yaml", "--fault", "link-lost@0",
+                "--duration", "5", "--csv", out)
     assert r.returncode == 0, r.stderr
     data = rows(out)
     assert all(x["fault"] == "none" for x in data)
@@ -87,9 +87,9 @@ def test_default_spec_ignores_a_silent_link(tmp_path):
     # Off by default: the robot never hears the stop sent after the link
     # went silent, and nothing else differs from a run that never sent it.
     quiet, lost = tmp_path / "quiet.csv", tmp_path / "lost.csv"
-    a = hil("run", "--imu", UPRIGHT, "--gait", GAIT, "--mode", "walk", "--duration", "6", "--csv", quiet)
-    b = hil("run", "--imu", UPRIGHT, "--gait", GAIT, "--mode", "walk", "--mode", "stop@4",
-            "--fault", "link-lost@2", "--duration", "6", "--csv", lost)
+    a = hil_run("--imu", UPRIGHT, "--gait", GAIT, "--mode", "walk", "--duration", "6", "--csv", quiet)
+    b = hil_run("--imu", UPRIGHT, "--gait", GAIT, "--mode", "walk", "--mode", "stop@4",
+                "--fault", "link-lost@2", "--duration", "6", "--csv", lost)
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     assert quiet.read_bytes() == lost.read_bytes()
     data = rows(lost)
@@ -98,7 +98,7 @@ def test_default_spec_ignores_a_silent_link(tmp_path):
 
 
 def test_link_lost_is_a_known_fault_name():
-    r = hil("run", "--imu", UPRIGHT, "--fault", "link-gone@1", "--csv", "/nonexistent/x.csv")
+    r = hil_run("--imu", UPRIGHT, "--fault", "link-gone@1", "--csv", "/nonexistent/x.csv")
     assert r.returncode == 2
     assert "link-lost@SECONDS" in r.stderr and "Traceback" not in r.stderr
 

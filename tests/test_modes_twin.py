@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from cli_runs import hil, rows
+from cli_runs import hil_run, rows
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLE = os.path.join(ROOT, "examples", "untethered.yaml")
@@ -26,7 +26,7 @@ def changes(data, *cols):
 @pytest.fixture(scope="module")
 def untethered(tmp_path_factory):
     out = tmp_path_factory.mktemp("untethered") / "run.csv"
-    r = hil("run", "--physics", "--gait", EXAMPLE, "--duration", "12", "--csv", out)
+    r = hil_run("--physics", "--gait", EXAMPLE, "--duration", "12", "--csv", out)
     assert r.returncode == 0, r.stderr
     return rows(out), r.stdout
 
@@ -57,7 +57,7 @@ def test_host_request_ends_the_program(tmp_path):
     # The host asks for walk (the mode the program is in): from then on the
     # host decides, so the robot walks past the fourth step and never rolls.
     out = tmp_path / "host.csv"
-    r = hil("run", "--physics", "--gait", EXAMPLE, "--mode", "walk@1.0", "--duration", "7", "--csv", out)
+    r = hil_run("--physics", "--gait", EXAMPLE, "--mode", "walk@1.0", "--duration", "7", "--csv", out)
     assert r.returncode == 0, r.stderr
     data = rows(out)
     assert int(data[-1]["steps"]) >= 6

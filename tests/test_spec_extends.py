@@ -10,6 +10,7 @@ import sys
 
 import pytest
 
+from cli_runs import hil_run
 from codegen_runs import codegen as run_codegen
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -180,14 +181,14 @@ def test_the_hil_rebuilds_an_overlay_when_its_base_changes(tmp_path, default_spe
     (tmp_path / "gait.yaml").write_text(default_spec_text)
     spec = tmp_path / "o.yaml"
     spec.write_text("extends: gait.yaml\n" + STOP_MODES + "  stop_state: STOP\n")
-    args = ("run", "--physics", "--gait", spec, "--duration", "0.05", "--quiet")
-    r = run("w2r.hil.cli", *args, "--csv", tmp_path / "a.csv")
+    args = ("--physics", "--gait", spec, "--duration", "0.05", "--quiet")
+    r = hil_run(*args, "--csv", tmp_path / "a.csv")
     assert r.returncode == 0, r.stderr
     assert first_duty(tmp_path / "a.csv") == "0.2980"       # 76/255: homing.duty 0.3
     old = "  duty: 0.3 "
     assert old in default_spec_text
     (tmp_path / "gait.yaml").write_text(default_spec_text.replace(old, "  duty: 0.4 ", 1))
-    r = run("w2r.hil.cli", *args, "--csv", tmp_path / "b.csv")
+    r = hil_run(*args, "--csv", tmp_path / "b.csv")
     assert r.returncode == 0, r.stderr
     assert first_duty(tmp_path / "b.csv") == "0.4000"       # 102/255: the edited base's
 

@@ -3,11 +3,10 @@ tunable in the spec are firmware parameters (set_param / get_param), range
 checked on the device, read by the guards at run time, and the reference
 interpreter given the same values agrees with the firmware step for step."""
 import os
-import subprocess
-import sys
 
 import pytest
 
+from cli_runs import hil_run
 from codegen_runs import codegen
 from test_codegen_invalid import pos_of
 from w2r.codegen import load_spec
@@ -218,8 +217,7 @@ def test_a_set_leg_target_is_the_target_in_force(tspec, tmodel):
 
 def test_out_of_range_is_refused_and_nothing_written(tmp_path, tspec):
     out = tmp_path / "x.csv"
-    r = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--imu", os.path.join(REC, "roll.csv"),
-                        "--gait", tspec, "--csv", str(out), "--set", "theta_S2=-70"], capture_output=True, text=True)
+    r = hil_run("--imu", os.path.join(REC, "roll.csv"), "--gait", tspec, "--csv", out, "--set", "theta_S2=-70")
     assert r.returncode == 2
     assert r.stderr.strip() == "w2r-hil: --set theta_S2=-70: the device refused it as out of range; it stays -30"
     assert not out.exists()
@@ -265,8 +263,7 @@ def test_every_parameter_set_at_once_is_read_back(tmp_path, tspec, tmodel):
     for p in params:
         sets += ["--set", "%s=%r" % (p["name"], p["default"])]
     out = tmp_path / "x.csv"
-    r = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--imu", os.path.join(REC, "roll.csv"),
-                        "--gait", tspec, "--csv", str(out)] + sets, capture_output=True, text=True)
+    r = hil_run("--imu", os.path.join(REC, "roll.csv"), "--gait", tspec, "--csv", out, *sets)
     assert r.returncode == 0, r.stderr
     assert "never read the value back" not in r.stderr
     assert out.exists()

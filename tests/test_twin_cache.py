@@ -7,13 +7,12 @@ written log gives."""
 import dataclasses
 import os
 import re
-import subprocess
-import sys
 
 import mujoco
 import numpy as np
 import pytest
 
+from cli_runs import hil_run
 from w2r.codegen import load_spec
 from w2r.hil import session
 from w2r.hil.twin import mjcf
@@ -29,19 +28,14 @@ def model():
     return load_spec(SPEC)
 
 
-def hil(env, *args):
-    return subprocess.run([sys.executable, "-m", "w2r.hil.cli"] + [str(a) for a in args],
-                          capture_output=True, text=True, timeout=300, env=env)
-
-
 def test_cached_and_freshly_built_twin_write_the_same_csv(tmp_path):
     # First run: the cache is empty (the MJCF is built and stored); second
     # run: read from the cache. Same bytes, same summary.
     env = dict(os.environ, W2R_MJCF_CACHE=str(tmp_path / "mjcf"))
     out = []
     for k in range(2):
-        r = hil(env, "run", "--physics", "--gait", SPEC, "--mode", "roll", "--duration", "2",
-                "--csv", tmp_path / ("run%d.csv" % k))
+        r = hil_run("--physics", "--gait", SPEC, "--mode", "roll", "--duration", "2",
+                    "--csv", tmp_path / ("run%d.csv" % k), env=env)
         assert r.returncode == 0, r.stderr
         out.append(r.stdout.replace("run%d.csv" % k, "run.csv"))
         assert len(os.listdir(tmp_path / "mjcf")) == 1

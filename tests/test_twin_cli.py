@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from cli_runs import hil, rows
+from cli_runs import hil_run, rows
 
 from w2r.hil.device import TRUTH_COLUMNS
 from w2r.hil.pytest_plugin import hil_serve  # noqa: F401  (fixture)
@@ -28,8 +28,8 @@ def roll_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("roll")
     out = []
     for k in range(2):
-        r = hil("run", "--physics", "--gait", SPEC, "--mode", "roll", "--duration", "4",
-                "--csv", d / ("roll%d.csv" % k), "--film", d / "film.png")
+        r = hil_run("--physics", "--gait", SPEC, "--mode", "roll", "--duration", "4",
+                    "--csv", d / ("roll%d.csv" % k), "--film", d / "film.png")
         assert r.returncode == 0, r.stderr
         out.append(r)
     return d, out
@@ -77,7 +77,7 @@ def test_twin_imu_columns_replay_to_the_same_states(tmp_path, mode):
     # recording like any other. A row at t = 0 keeps the log's clock (the
     # loader counts from the first sample).
     twin = tmp_path / "twin.csv"
-    r = hil("run", "--physics", "--mode", mode, "--duration", "5", "--csv", twin)
+    r = hil_run("--physics", "--mode", mode, "--duration", "5", "--csv", twin)
     assert r.returncode == 0, r.stderr
     data = rows(twin)
     cols = ["t_s", "ax_g", "ay_g", "az_g", "gx_dps", "gy_dps", "gz_dps"]
@@ -86,7 +86,7 @@ def test_twin_imu_columns_replay_to_the_same_states(tmp_path, mode):
         f.write("# modes: %s@0\n" % mode + ",".join(cols) + "\n")
         f.write(",".join(["0.000"] + [data[0][c] for c in cols[1:]]) + "\n")
         f.writelines(",".join(row[c] for c in cols) + "\n" for row in data)
-    rp = hil("run", "--imu", rec, "--csv", tmp_path / "replayed.csv")
+    rp = hil_run("--imu", rec, "--csv", tmp_path / "replayed.csv")
     assert rp.returncode == 0, rp.stderr
     # The same states in the same order; the replay's legs carry no load
     # (the replay plant), so they home and reach their targets sooner and it
@@ -115,7 +115,7 @@ def test_too_weak_motor_ends_in_recovery(tmp_path):
     assert "stall_torque_nm: 0.13" in text
     spec = tmp_path / "weak.yaml"
     spec.write_text(text)
-    r = hil("run", "--physics", "--gait", spec, "--mode", "roll", "--duration", "10", "--csv", tmp_path / "w.csv")
+    r = hil_run("--physics", "--gait", spec, "--mode", "roll", "--duration", "10", "--csv", tmp_path / "w.csv")
     assert r.returncode == 0, r.stderr
     states = [b for _, b in transitions(r.stdout)]
     assert sum(s in RECOVERY for s in states) >= 3, states
@@ -140,7 +140,7 @@ def test_at_an_8mm_step_the_robot_keeps_trying_without_a_fault(tmp_path):
     # ends up against it on its back and the recovery states keep working
     # at it, with no fault and no false progress past the edge.
     out = tmp_path / "step.csv"
-    r = hil("run", "--physics", "--mode", "roll", "--step-mm", "8@0.5", "--duration", "10", "--csv", out)
+    r = hil_run("--physics", "--mode", "roll", "--step-mm", "8@0.5", "--duration", "10", "--csv", out)
     assert r.returncode == 0, r.stderr
     data = rows(out)
     assert all(row["fault"] == "none" for row in data)
@@ -162,7 +162,7 @@ def test_fault_stops_motors_and_the_robot_comes_to_rest(tmp_path, mode, fault, c
     # that faults mid-roll rocks on its curved legs for a while (the model
     # has no rolling resistance), hence the longer run.
     out = tmp_path / "f.csv"
-    r = hil("run", "--physics", "--mode", mode, "--duration", duration, "--fault", fault, "--csv", out)
+    r = hil_run("--physics", "--mode", mode, "--duration", duration, "--fault", fault, "--csv", out)
     assert r.returncode == 0, r.stderr
     data = rows(out)
     faulted = [row for row in data if row["fault"] != "none"]
@@ -193,15 +193,15 @@ def test_fault_stops_motors_and_the_robot_comes_to_rest(tmp_path, mode, fault, c
 ])
 def test_bad_physics_options_are_one_sentence_exit_2(tmp_path, argv, needle):
     out = tmp_path / "o.csv"
-    r = hil("run", "--physics", "--mode", "roll", "--csv", out, *argv)
+    r = hil_run("--physics", "--mode", "roll", "--csv", out, *argv)
     assert r.returncode == 2
     assert needle in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
 
 
 def test_world_options_need_physics(tmp_path):
-    r = hil("run", "--imu", os.path.join(ROOT, "hil", "recordings", "roll.csv"), "--friction", "0.3",
-            "--csv", tmp_path / "o.csv")
+    r = hil_run("--imu", os.path.join(ROOT, "hil", "recordings", "roll.csv"), "--friction", "0.3",
+                "--csv", tmp_path / "o.csv")
     assert r.returncode == 2 and r.stderr.strip() == "w2r-hil: --friction needs --physics"
 
 

@@ -7,10 +7,10 @@ Figures beside the paper's: docs/twin.md."""
 import csv
 import math
 import os
-import subprocess
-import sys
 
 import pytest
+
+from cli_runs import hil_run
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _RUNS = {}
@@ -27,11 +27,10 @@ def twin_run(tmp_path_factory, spec_text=None, modes=("roll",), duration=10.0):
             with open(spec, "w") as fh:
                 fh.write(spec_text)
         out = d / "out.csv"
-        cmd = [sys.executable, "-m", "w2r.hil.cli", "run", "--physics", "--gait", spec,
-               "--duration", str(duration), "--csv", str(out)]
+        argv = ["--physics", "--gait", spec, "--duration", duration, "--csv", out]
         for m in modes:
-            cmd += ["--mode", m]
-        r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+            argv += ["--mode", m]
+        r = hil_run(*argv, cwd=ROOT)
         assert r.returncode == 0, r.stderr
         with open(out) as fh:
             rows = list(csv.DictReader(fh))
