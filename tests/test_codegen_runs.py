@@ -148,7 +148,7 @@ REC = os.path.join(ROOT, "hil", "recordings", "roll.csv")
 # id: expected exit status (as above: no case compares two empty outcomes)
 HIL_CASES = {
     "replay": 0,                 # the transitions and the summary on stdout, the CSV
-    "physics": 0,                # the twin's summary lines and ground-truth columns
+    "physics": 0,                # the twin's summary lines, ground-truth columns, the film (matplotlib)
     "req-mode-log": 0,           # exit 0 with a note on stderr (modes from the req_mode column)
     "relative-in-cwd-env": 0,    # relative paths under cwd=, env= as a call site passes them
     "missing-recording": 2,
@@ -164,7 +164,7 @@ def _hil_case(name, tmp_path, spec_text):
     cwd, env = None, None
     argv = ["--imu", REC, "--csv", out]
     if name == "physics":
-        argv = ["--physics", "--mode", "roll", "--duration", "1", "--csv", out]
+        argv = ["--physics", "--mode", "roll", "--duration", "1", "--csv", out, "--film", tmp_path / "film.png"]
     elif name == "req-mode-log":
         # the bundled recording without its '# modes:' line, the requests in a column instead
         log = tmp_path / "log.csv"
@@ -197,12 +197,26 @@ def _hil_case(name, tmp_path, spec_text):
     return argv, cwd, env, prepare
 
 
+def _open_files():
+    """fd: what it is open on. Not the fonts matplotlib has drawn with: its
+    font cache keeps them open, once per process (the first film opens them)."""
+    out = {}
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            target = os.readlink(os.path.join("/proc/self/fd", fd))
+        except FileNotFoundError:    # listdir's own, closed again
+            continue
+        if not target.endswith((".ttf", ".otf")):
+            out[fd] = target
+    return out
+
+
 def _process_state():
     """What a run in this process must leave as it found it."""
     import gc
     import signal
     state = {"gc": (gc.isenabled(), gc.get_freeze_count()), "cwd": os.getcwd(), "env": dict(os.environ),
-             "argv": list(sys.argv), "fds": sorted(os.listdir("/proc/self/fd")),
+             "argv": list(sys.argv), "fds": _open_files(),
              "signals": {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGPIPE)}}
     if "matplotlib" in sys.modules:
         import matplotlib
@@ -241,6 +255,7 @@ def test_in_process_hil_run_is_the_process(tmp_path, default_spec_text, name):
     assert _files(tmp_path) == wrote
     if name == "physics":
         assert "twin: from " in r.stdout and b"world_x_m" in wrote["out.csv"]
+        assert wrote["film.png"][:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_hil_run_refuses_sanitize():
