@@ -139,7 +139,7 @@ def test_explicit_contact_pairs_step_like_the_filtered_model(model, world):
             mujoco.mj_step(models[0] if d is datas[0] else models[1], d)
         a, b = datas
         assert a.ncon == b.ncon
-        assert [tuple(c.geom) for c in a.contact[:a.ncon]] == [tuple(c.geom) for c in b.contact[:b.ncon]]
+        assert np.array_equal(a.contact.geom, b.contact.geom)   # the same pairs, in the same order
         assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel), k
         contacts += a.ncon
     assert contacts > 4000
