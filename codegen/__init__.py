@@ -111,6 +111,14 @@ def _resolve(doc, path: str, diag: Diagnostics, chain: list):
 def check_spec(path: str):
     """Validate a spec file (and the base specs it extends); returns
     (model or None, Diagnostics)."""
+    model, diag, _ = check_spec_context(path)
+    return model, diag
+
+
+def check_spec_context(path: str):
+    """check_spec, and the render context the spec hash was taken over
+    (render.build_context: None with the model): w2r-codegen renders it
+    rather than building it a second time."""
     from . import yamlsrc
     from .diag import Diagnostics
     try:
@@ -119,27 +127,28 @@ def check_spec(path: str):
         if len(text.encode("utf-8")) > MAX_SPEC_BYTES:
             diag = Diagnostics(path, "")
             diag.error((1, 1), f"the spec is larger than {MAX_SPEC_BYTES // 1024} KiB; the default gait.yaml has 9")
-            return None, diag
+            return None, diag, None
     except UnicodeDecodeError as exc:
         diag = Diagnostics(path, "")
         diag.error((1, 1), f"the spec is not UTF-8 text ({exc.reason} at byte {exc.start})")
-        return None, diag
+        return None, diag, None
     diag = Diagnostics(path, text)
     doc = yamlsrc.load(text, diag)
     if doc is None:
-        return None, diag
+        return None, diag, None
     doc = _resolve(doc, path, diag, [os.path.realpath(path)])
     if doc is None:
-        return None, diag
+        return None, diag, None
     import dataclasses
 
     from .validate import validate
     model = validate(doc, diag, path)
-    if model is not None:
-        from .render import build_context, spec_hash
-        ctx, _ = build_context(model)
-        model = dataclasses.replace(model, spec_hash=spec_hash(ctx), sources=(path,) + tuple(diag.sources))
-    return model, diag
+    if model is None:
+        return None, diag, None
+    from .render import build_context, spec_hash
+    context = build_context(model)
+    model = dataclasses.replace(model, spec_hash=spec_hash(context[0]), sources=(path,) + tuple(diag.sources))
+    return model, diag, context
 
 
 def spec_files(path: str) -> list:

@@ -8,7 +8,7 @@ import argparse
 import os
 import sys
 
-from . import check_spec
+from . import check_spec_context
 from .cli_common import Outputs, OutputError, add_version, completion, guard
 from .render import OUTPUTS, render_all, render_diagram
 
@@ -101,14 +101,14 @@ def _main(argv=None) -> int:
     if not os.path.isfile(args.spec):
         print(f"w2r-codegen: {args.spec}: no such spec file", file=sys.stderr)
         return 2
-    model, diag = check_spec(args.spec)
+    model, diag, context = check_spec_context(args.spec)
     if diag.items:
         print(diag.render(), file=sys.stderr)
     if model is None:
         n = len(diag.errors)
         print(f"w2r-codegen: {n} error{'s' if n != 1 else ''} in {args.spec}; nothing written", file=sys.stderr)
         return 2
-    files, roundings, ctx = render_all(model, os.path.basename(args.spec))
+    files, roundings, ctx = render_all(model, os.path.basename(args.spec), context)
     _remember_layout(model, args.quiet)
     out_dir = args.out or _default_out(args.spec)
 

@@ -11,7 +11,6 @@ import functools
 import hashlib
 import json
 import os
-import pprint
 
 from . import board as boards
 from . import protocol
@@ -26,6 +25,13 @@ OUTPUTS = ("w2r_config.h", "w2r_gait.h", "w2r_tables.cpp", "w2r_protocol.h", "w2
 
 def _axis(spec: str):
     return AXIS[spec[1]], (1 if spec[0] == "+" else -1)
+
+
+def _as_dict(flat) -> dict:
+    """A dataclass whose fields are all scalars (Param, protocol.Field) as a
+    dict: what dataclasses.asdict returns, without its recursive deep copy
+    of every value (a third of the context's cost)."""
+    return dict(vars(flat))
 
 
 def build_context(model: Model) -> tuple:
@@ -159,10 +165,10 @@ def build_context(model: Model) -> tuple:
         initial_state=model.initial_state, stop_state=model.stop_state,
         uprights=[model.uprights[m] for m in model.mode_names],
         states=states, transitions=transitions, actions=actions, counters=list(model.counters),
-        params=[dataclasses.asdict(p) for p in model.params],
+        params=[_as_dict(p) for p in model.params],
         k=k, k_param_first=len(model.params) - len(k),
         messages=[dict(name=m.name, id=m.id, direction=m.direction, size=m.size,
-                       fields=[dataclasses.asdict(f) for f in m.fields]) for m in msgs],
+                       fields=[_as_dict(f) for f in m.fields]) for m in msgs],
         faults=list(protocol.FAULTS), ack_status=[n for n, _ in protocol.ACK_STATUS],
         sync=protocol.SYNC, max_payload=max(m.size for m in msgs),
     )
@@ -203,6 +209,34 @@ def _bytecode_cache(jinja2):
     return jinja2.FileSystemBytecodeCache(folder)
 
 
+def _key_sorted(v):
+    """v with every dict's keys in sorted order, as pprint's sort_dicts
+    prints them (the layout's keys are all strings)."""
+    if isinstance(v, dict):
+        return {k: _key_sorted(v[k]) for k in sorted(v)}
+    if isinstance(v, list):
+        return [_key_sorted(x) for x in v]
+    if isinstance(v, tuple):
+        return tuple(_key_sorted(x) for x in v)
+    return v
+
+
+def _pyrepr(value) -> str:
+    """pprint.pformat(value, width=100, sort_dicts=True), the literal of
+    w2r_protocol.py. pprint breaks lines itself; only the one-line text of
+    each part comes from the builtin repr instead of pprint's own Python
+    one, which it rebuilds for every part at every level of nesting (80 %
+    of a render). For plain data (dicts, lists, strings, numbers, None)
+    whose dicts are already in sorted order the two are the same text."""
+    import pprint
+
+    class Printer(pprint.PrettyPrinter):
+        def format(self, obj, context, maxlevels, level):
+            return repr(obj), True, False
+
+    return Printer(width=100, sort_dicts=False).pformat(_key_sorted(value))
+
+
 @functools.lru_cache(maxsize=None)   # compiled templates are reused by every render of a process
 def environment() -> "jinja2.Environment":
     # Imported here: loading a spec (the HIL, the host) needs the context
@@ -214,13 +248,16 @@ def environment() -> "jinja2.Environment":
     env.filters["cfloat"] = _cfloat
     env.filters["hex2"] = lambda v: f"0x{v:02X}"
     env.filters["cident"] = lambda s: s.upper().replace(".", "_")
-    env.filters["pyrepr"] = lambda v: pprint.pformat(v, width=100, sort_dicts=True)
+    env.filters["pyrepr"] = _pyrepr
     return env
 
 
-def render_all(model: Model, source_name: str) -> tuple:
-    """Return ({filename: text}, roundings, ctx). Pure: writes nothing."""
-    ctx, roundings = build_context(model)
+def render_all(model: Model, source_name: str, context=None) -> tuple:
+    """Return ({filename: text}, roundings, ctx). Pure: writes nothing.
+
+    context: build_context(model), when the caller has it already
+    (check_spec builds it to hash the spec)."""
+    ctx, roundings = context or build_context(model)
     h = spec_hash(ctx)
     model = dataclasses.replace(model, spec_hash=h)
     env = environment()

@@ -5,7 +5,6 @@ its fields are; cross-field and model checks come in later passes.
 """
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Optional
@@ -103,8 +102,15 @@ def check_value(diag, where: str, value, spec: F, pos) -> Any:
     return value
 
 
+def _close(word: str, options) -> list:
+    # difflib is imported here: it is needed only for a spec with a mistake
+    # in it, and the host and the HIL load specs without one at every start.
+    import difflib
+    return difflib.get_close_matches(word, options, n=1, cutoff=0.5)
+
+
 def unknown_key(diag, where: str, key, node: LMap, known) -> None:
-    guess = difflib.get_close_matches(str(key), [str(k) for k in known], n=1, cutoff=0.5)
+    guess = _close(str(key), [str(k) for k in known])
     hint = f"; did you mean '{guess[0]}'?" if guess else f" (known: {', '.join(sorted(map(str, known)))})"
     prefix = f"{where}: " if where else ""
     diag.error(node.keypos(key), f"{prefix}unknown key '{key}'{hint}")
@@ -126,7 +132,7 @@ def check_map(diag, where: str, node: LMap, fields: dict) -> dict:
         if name not in node:
             # A misspelled key ('uprigth') is the root cause of the missing
             # one; its error already names the right spelling.
-            misspelled = difflib.get_close_matches(name, unknown, n=1, cutoff=0.5)
+            misspelled = unknown and _close(name, unknown)
             if spec.required and spec.default is MISSING and not misspelled:
                 diag.error(node.pos_self, f"{sub} is required but missing")
             elif spec.default is not MISSING:
@@ -139,5 +145,5 @@ def check_map(diag, where: str, node: LMap, fields: dict) -> dict:
 
 
 def near(name: str, options) -> str:
-    guess = difflib.get_close_matches(name, list(options), n=1, cutoff=0.5)
+    guess = _close(name, list(options))
     return f"; did you mean '{guess[0]}'?" if guess else ""

@@ -686,7 +686,7 @@ def _program(p: _Pass, clean: dict, states, counters, mode_names, uprights):
             p.diag.error(_guard_pos(p, gpos, text, bad[0]), f"{w}.when: {bad[1]}")
             dead = f"{w} has no valid guard"
             continue
-        read = _guard_names(comp.tree, set())
+        read = comp.signals_used
         stuck = False
         for cname in [x for x in counters if x in read]:
             if cname not in incremented:
@@ -977,28 +977,15 @@ def _untethered_homing(p: _Pass, clean: dict, program) -> None:
             return
 
 
-def _guard_names(node, out: set) -> set:
-    """Every signal name a guard's syntax tree reads."""
-    if isinstance(node, guards.Name):
-        out.add(node.name)
-    elif dataclasses.is_dataclass(node):
-        for f in dataclasses.fields(node):
-            v = getattr(node, f.name)
-            for x in (v if isinstance(v, (tuple, list)) else (v,)):
-                if dataclasses.is_dataclass(x):
-                    _guard_names(x, out)
-    return out
-
-
 def _counter_use(p: _Pass, raw_states, states, counters, clean, program=()) -> None:
     """A counter nobody reads, or one read that nothing counts, is most often
     a typo (`inc: rols`): warn, naming where it is written."""
     read = set()
     for change in program:
-        _guard_names(change.compiled.tree, read)
+        read |= change.compiled.signals_used
     for s in states:
         for t in s.transitions:
-            _guard_names(t.compiled.tree, read)
+            read |= t.compiled.signals_used
     shown = [str(x) for x in (clean.get("telemetry") or {}).get("counters") or []]
     ops = {}
     for mode, sname, snode, _ in raw_states:

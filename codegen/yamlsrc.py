@@ -164,11 +164,19 @@ def _compose_fast(text: str):
         return _SLOW
 
 
+# Tags whose values are built by calling their constructor directly:
+# construct_object's bookkeeping (memo, recursion guard, generators) serves
+# collections, which _Builder makes itself, and was a third of the build.
+# Every other tag (timestamps, binary, errors) goes through it.
+_PLAIN_TAGS = tuple(f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null"))
+
+
 class _Builder:
     def __init__(self, diag, src=None):
         self.diag = diag
         self.src = src
         self.ctor = yaml.SafeLoader("")
+        self.plain = {tag: self.ctor.yaml_constructors[tag] for tag in _PLAIN_TAGS}
         self.nodes = 0
         self.path: list = []    # the nodes being built, outermost first
 
@@ -197,8 +205,9 @@ class _Builder:
         return self._scalar(node)
 
     def _scalar(self, node):
+        make = self.plain.get(node.tag)
         try:
-            value = self.ctor.construct_object(node, deep=True)
+            value = make(self.ctor, node) if make else self.ctor.construct_object(node, deep=True)
         except ValueError:   # an integer of more than 4300 digits
             raise _Limit(self._p(node), f"number '{node.value[:20]}...' is too large ({len(node.value)} digits)") from None
         if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_INT:
@@ -218,14 +227,15 @@ class _Builder:
                 if isinstance(key, (LMap, LList)):
                     self.diag.error(self._p(knode), "a mapping key must be a plain scalar")
                     continue
+                kpos = self._p(knode)
                 if key in seen:
                     first = seen[key]
-                    self.diag.error(self._p(knode), f"duplicate key '{key}' (first defined on line {first[0]}); "
+                    self.diag.error(kpos, f"duplicate key '{key}' (first defined on line {first[0]}); "
                                     "YAML would silently keep only the last one")
                     continue
-                seen[key] = self._p(knode)
+                seen[key] = kpos
                 out[key] = self.build(vnode)
-                out._keypos[key] = self._p(knode)
+                out._keypos[key] = kpos
                 out._valpos[key] = self._p(vnode)
             return out
         out = LList(self._p(node))
