@@ -237,12 +237,26 @@ def _pyrepr(value) -> str:
     return Printer(width=100, sort_dicts=False).pformat(_key_sorted(value))
 
 
+_DICT_ATTRIBUTES = frozenset(dir(dict))
+
+
 @functools.lru_cache(maxsize=None)   # compiled templates are reused by every render of a process
 def environment() -> "jinja2.Environment":
     # Imported here: loading a spec (the HIL, the host) needs the context
     # and its hash, not the templates.
     import jinja2
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), undefined=jinja2.StrictUndefined,
+
+    class Environment(jinja2.Environment):
+        def getattr(self, obj, attribute):
+            # The context is plain dicts, and jinja2 tries `m.name` as an
+            # attribute first: an AttributeError raised and caught for each
+            # of ~1800 lookups a render. A key that is not also a dict
+            # attribute finds the same value looked up directly.
+            if type(obj) is dict and attribute not in _DICT_ATTRIBUTES and attribute in obj:
+                return obj[attribute]
+            return super().getattr(obj, attribute)
+
+    env = Environment(loader=jinja2.FileSystemLoader(TEMPLATES), undefined=jinja2.StrictUndefined,
                              trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
                              bytecode_cache=_bytecode_cache(jinja2))
     env.filters["cfloat"] = _cfloat
@@ -255,11 +269,13 @@ def environment() -> "jinja2.Environment":
 def render_all(model: Model, source_name: str, context=None) -> tuple:
     """Return ({filename: text}, roundings, ctx). Pure: writes nothing.
 
-    context: build_context(model), when the caller has it already
-    (check_spec builds it to hash the spec)."""
-    ctx, roundings = context or build_context(model)
-    h = spec_hash(ctx)
-    model = dataclasses.replace(model, spec_hash=h)
+    context: build_context(model), when the caller has it already and
+    model.spec_hash is its hash (check_spec_context returns both)."""
+    if context is None:
+        context = build_context(model)
+        model = dataclasses.replace(model, spec_hash=spec_hash(context[0]))
+    ctx, roundings = context
+    h = model.spec_hash
     env = environment()
     full = dict(ctx, spec_hash=h, spec_hash_hex=f"{h:08x}", source=source_name,
                 layout=protocol.layout_dict(model))
