@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Board:
+    """What a spec may wire on one board."""
     name: str
     digital_pins: frozenset
     pwm_pins: frozenset

@@ -13,7 +13,6 @@ import contextlib
 import os
 import signal
 import sys
-import tempfile
 
 INTERRUPTED = 130
 
@@ -165,6 +164,9 @@ class Outputs:
 def write_atomic(path: str, text: str) -> None:
     """Write via a temporary file in the same folder and rename: a failure
     (or Ctrl-C) leaves the old file or none, never a partial one."""
+    # Imported here: tempfile (with shutil and random, ~4 ms) is for the few
+    # tools that write this way, and every tool imports this module.
+    import tempfile
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".w2r-", suffix=".tmp")
     try:

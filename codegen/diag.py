@@ -8,6 +8,7 @@ ECHO_CHARS = 120  # source characters echoed under an error
 
 @dataclass(frozen=True)
 class Diagnostic:
+    """One error or warning, where it was written."""
     severity: str  # "error" or "warning"
     pos: tuple     # (line, col), 1-based; a yamlsrc.At names a base spec's file
     message: str

@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import math
 import re
+from collections import namedtuple
 from dataclasses import dataclass
-from typing import Optional
 
 from .schema import near
 
@@ -39,6 +39,7 @@ INT16 = (-2 ** 15, 2 ** 15 - 1)
 
 @dataclass(frozen=True)
 class Signal:
+    """A value a guard may read, with its unit, native scale and range."""
     name: str
     kind: str          # "num", "bool", "mode"
     unit: str = ""     # physical unit, for messages
@@ -58,67 +59,23 @@ class GuardError(Exception):
 
 
 # --- AST -------------------------------------------------------------------
-@dataclass(frozen=True)
-class Num:
-    value: float
-    offset: int
-
-
-@dataclass(frozen=True)
-class Name:
-    name: str
-    offset: int
-
-
-@dataclass(frozen=True)
-class Abs:
-    arg: Name
-    offset: int
-
-
-@dataclass(frozen=True)
-class Const:
-    value: bool
-    offset: int
-
-
-@dataclass(frozen=True)
-class KRef:
-    """A tunable named constant after lowering: read at run time from slot
-    `slot` of the gait engine's parameter table (already in native units)."""
-    name: str
-    slot: int
-    offset: int
-
-
-@dataclass(frozen=True)
-class Constant:
-    """A named constant of the spec (`constants:`); slot is its place in the
-    run-time table when it is tunable, None when it is inlined."""
-    name: str
-    value: float
-    slot: Optional[int] = None
-
-
-@dataclass(frozen=True)
-class Cmp:
-    op: str
-    left: object
-    right: object
-    offset: int
-
-
-@dataclass(frozen=True)
-class BoolOp:
-    op: str            # "and" / "or"
-    args: tuple
-    offset: int
-
-
-@dataclass(frozen=True)
-class Not:
-    arg: object
-    offset: int
+# The nodes are named tuples, not frozen dataclasses: a dataclass compiles six
+# methods when this module is imported (~0.5 ms a class, in every tool that
+# loads a spec), a named tuple one. The passes tell nodes apart by
+# isinstance, never by == (which for tuples does not look at the type).
+Num = namedtuple("Num", "value offset")
+Name = namedtuple("Name", "name offset")
+Abs = namedtuple("Abs", "arg offset")            # arg: a Name
+Const = namedtuple("Const", "value offset")      # true / false
+KRef = namedtuple("KRef", "name slot offset")
+KRef.__doc__ = """A tunable named constant after lowering: read at run time from slot
+`slot` of the gait engine's parameter table (already in native units)."""
+Cmp = namedtuple("Cmp", "op left right offset")
+BoolOp = namedtuple("BoolOp", "op args offset")  # op: "and" / "or"; args: a tuple of nodes
+Not = namedtuple("Not", "arg offset")
+Constant = namedtuple("Constant", "name value slot", defaults=(None,))
+Constant.__doc__ = """A named constant of the spec (`constants:`); slot is its place in the
+run-time table when it is tunable, None when it is inlined."""
 
 
 # ASCII only (re.ASCII: no Unicode digits or spaces); newlines and tabs are
@@ -273,7 +230,7 @@ class Compiled:
 
 
 class Checker:
-    def __init__(self, signals: dict, modes: list, constants: Optional[dict] = None):
+    def __init__(self, signals: dict, modes: list, constants: dict | None = None):
         self.signals = signals
         self.modes = modes
         self.constants = constants or {}
@@ -409,7 +366,7 @@ class Checker:
         return lowered, f"{left} {cop} {right}"
 
 
-def compile_guard(text: str, signals: dict, modes: list, constants: Optional[dict] = None) -> Compiled:
+def compile_guard(text: str, signals: dict, modes: list, constants: dict | None = None) -> Compiled:
     if not isinstance(text, str) or not text.strip():
         raise GuardError(0, "a guard must be a non-empty expression string")
     tree = parse(text)
@@ -450,7 +407,7 @@ def _num(node, values) -> int:
 
 
 # --- "can never hold" analysis -----------------------------------------------
-def never_holds(tree, signals: dict) -> Optional[str]:
+def never_holds(tree, signals: dict) -> str | None:
     """A reason the guard can never be true given sensor ranges, or None.
 
     Decides the common cases only: an atomic comparison outside a signal's

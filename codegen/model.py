@@ -2,13 +2,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
 
 LEGS = ("front", "rear")   # index 0 = the paper's "+" leg, 1 = "-"
+
+# Every dataclass of the generator has a docstring: without one, dataclass()
+# writes one from inspect.signature, a tenth of its cost at import.
 
 
 @dataclass(frozen=True)
 class Leg:
+    """One leg: its driver and encoder pins, encoder and travel."""
     name: str
     in1_pin: int
     in2_pin: int
@@ -33,6 +36,7 @@ class Leg:
 
 @dataclass(frozen=True)
 class Imu:
+    """The IMU as wired and configured (register values already derived)."""
     chip: str
     cs_pin: int
     int_pin: int
@@ -54,6 +58,7 @@ class Imu:
 
 @dataclass(frozen=True)
 class Pid:
+    """One leg's position controller."""
     kp: float
     ki: float
     kd: float
@@ -65,6 +70,7 @@ class Pid:
 
 @dataclass(frozen=True)
 class Param:
+    """A run-time parameter of the firmware (get_param / set_param) and its range."""
     name: str
     lo: float
     hi: float
@@ -95,6 +101,7 @@ class Tunable:
 
 @dataclass(frozen=True)
 class Transition:
+    """A state's way out: go to `target` once the guard `when` holds."""
     target: str
     when: str
     compiled: object   # guards.Compiled
@@ -112,6 +119,7 @@ class ModeChange:
 
 @dataclass(frozen=True)
 class State:
+    """A state of a gait: leg targets, entry actions, transitions."""
     name: str
     mode: str
     targets: tuple     # per leg: degrees (float) or None for "hold"
@@ -122,12 +130,14 @@ class State:
 
 @dataclass(frozen=True)
 class Telemetry:
+    """The telemetry link: its baud rate and frame rate."""
     baud: int
     rate_hz: float
 
 
 @dataclass(frozen=True)
 class Model:
+    """A validated spec, in the units it is written in."""
     path: str
     robot: dict
     driver: dict
@@ -145,9 +155,9 @@ class Model:
     states: tuple
     counters: tuple
     params: tuple
-    geometry: Optional[object] = None
+    geometry: object | None = None
     plant: dict = field(default_factory=dict)
-    homing: Optional[dict] = None   # the homing section, or None: legs count as homed at reset
+    homing: dict | None = None   # the homing section, or None: legs count as homed at reset
     stall_effort: float = 0.35      # safety.stall_effort (duty fraction)
     stall_effort_s: float = 1.0
     spec_hash: int = 0
@@ -156,7 +166,7 @@ class Model:
     # State targets held in the K table: {(state, leg index): slot}
     target_slots: dict = field(default_factory=dict)
     program: tuple = ()                              # ModeChange, in order (modes.program)
-    link_timeout_s: Optional[float] = None           # safety.link_timeout_s; None: off
+    link_timeout_s: float | None = None           # safety.link_timeout_s; None: off
     sources: tuple = ()                              # path, then the base specs it extends
     # The twin's scenarios for w2r-design tune: ((text, (line, col)), ...)
     scenarios: tuple = ()

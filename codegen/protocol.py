@@ -24,6 +24,7 @@ CTYPES = {"u8": ("uint8_t", "B", 1), "i8": ("int8_t", "b", 1), "u16": ("uint16_t
 
 @dataclass(frozen=True)
 class Field:
+    """One field of a message payload."""
     name: str
     type: str
     scale: float = 1.0   # physical = raw * scale
@@ -33,6 +34,7 @@ class Field:
 
 @dataclass(frozen=True)
 class Message:
+    """One message type of the wire protocol and its payload layout."""
     name: str
     id: int
     direction: str       # "device" (device -> host) or "host"

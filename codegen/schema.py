@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional
 
 from .yamlsrc import LList, LMap
 
@@ -16,14 +15,15 @@ MISSING = object()
 
 @dataclass
 class F:
+    """The schema of one field: its type, whether it is required, its bounds."""
     kind: str                      # int, float, str, bool, map, list, any
     required: bool = True
-    default: Any = MISSING
-    lo: Optional[float] = None
-    hi: Optional[float] = None
+    default: object = MISSING
+    lo: float | None = None
+    hi: float | None = None
     lo_open: bool = False
-    choices: Optional[tuple] = None
-    fields: Optional[dict] = None  # sub-schema for kind == "map"
+    choices: tuple | None = None
+    fields: dict | None = None  # sub-schema for kind == "map"
     unit: str = ""
 
     def describe_range(self) -> str:
@@ -53,7 +53,7 @@ def _fmt(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def check_value(diag, where: str, value, spec: F, pos) -> Any:
+def check_value(diag, where: str, value, spec: F, pos) -> object:
     """Check one value against its field spec; returns the value or MISSING."""
     unit = f" {spec.unit}" if spec.unit else ""
     in_unit = f" (in {spec.unit})" if spec.unit else ""

@@ -6,7 +6,6 @@ reported once, where it was made.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
 
@@ -729,12 +728,14 @@ def _guard_nodes(node, out=None) -> list:
     out = [] if out is None else out
     if isinstance(node, guards.Name):
         out.append(node)
-    elif dataclasses.is_dataclass(node):
-        for f in dataclasses.fields(node):
-            v = getattr(node, f.name)
-            for x in (v if isinstance(v, (tuple, list)) else (v,)):
-                if dataclasses.is_dataclass(x):
-                    _guard_nodes(x, out)
+    elif isinstance(node, (guards.Abs, guards.Not)):
+        _guard_nodes(node.arg, out)
+    elif isinstance(node, guards.Cmp):
+        _guard_nodes(node.left, out)
+        _guard_nodes(node.right, out)
+    elif isinstance(node, guards.BoolOp):
+        for arg in node.args:
+            _guard_nodes(arg, out)
     return out
 
 
