@@ -8,7 +8,9 @@ templates and the leg-spline verdict cached as after any first run, in
 of --runs, beside `python3 -c "import yaml, jinja2"` timed the same way in
 the same run: the ratio says what is ours beyond interpreter start and the
 two libraries every run must import. Target: <= 0.25 s median on an idle
-machine. Table row on stdout, details on stderr.
+machine. `w2r-codegen --version` (in the repository, so it loads and hashes
+gait.yaml: the spec loading every tool that reads a spec pays, without the
+templates) is timed the same way. Table rows on stdout, details on stderr.
 """
 import argparse
 import os
@@ -34,15 +36,19 @@ def main():
             k[0] += 1
             return run_process([sys.executable, "-m", "w2r.codegen.cli", os.path.join(ROOT, "gait.yaml"),
                                 "-o", os.path.join(tmp, "gen%d" % k[0]), "-q"])
-        both = runs(lambda: (gen(), run_process(floor)), args.runs)   # interleaved: same conditions
-    ours = Summary([g[0] for g, _ in both])
-    base = Summary([f[0] for _, f in both])
-    cpu = Summary([g[1] for g, _ in both])
-    note("w2r-codegen gait.yaml: wall %s, cpu %s; python -c 'import yaml, jinja2': %s"
-         % (ours.fmt(), cpu.fmt(), base.fmt()))
-    row("`w2r-codegen gait.yaml` cold", "whole process",
-        "%s, %.1fx `python3 -c \"import yaml, jinja2\"` (%.3f s) in the same run"
-        % (ours.fmt(), ours.median / base.median, base.median), "<= 0.25 s")
+
+        def version():
+            return run_process([sys.executable, "-m", "w2r.codegen.cli", "--version"], cwd=ROOT)
+        # interleaved: the three under the same conditions
+        all3 = runs(lambda: (gen(), version(), run_process(floor)), args.runs)
+    base = Summary([f[0] for _, _, f in all3])
+    for i, what, target in ((0, "`w2r-codegen gait.yaml` cold", "<= 0.25 s"),
+                            (1, "`w2r-codegen --version` (loads gait.yaml)", "")):
+        ours = Summary([r[i][0] for r in all3])
+        cpu = Summary([r[i][1] for r in all3])
+        note("%s: wall %s, cpu %s; python -c 'import yaml, jinja2': %s" % (what, ours.fmt(), cpu.fmt(), base.fmt()))
+        row(what, "whole process", "%s, %.2fx `python3 -c \"import yaml, jinja2\"` (%.3f s) in the same run"
+            % (ours.fmt(), ours.median / base.median, base.median), target)
     return 0
 
 

@@ -13,8 +13,6 @@ OverflowError later on.
 """
 from __future__ import annotations
 
-import re
-
 # PyYAML is imported by the first load() (_parser): LMap and LList need no
 # parser, and a process that only unpickles a cached model (w2r-hil run)
 # never parses YAML.
@@ -137,8 +135,7 @@ _SLOW = object()
 # Where libyaml and PyYAML's own scanner could disagree on a character's
 # meaning or on the column it sits in: line-break variants, tabs, control
 # characters, a byte-order mark. Specs holding one take PyYAML's path.
-# (A character class: searched in C, where a set was tested per character.)
-_UNUSUAL = re.compile("[\x00-\x09\x0b-\x1f\x85\u2028\u2029\ufeff]")
+_UNUSUAL = frozenset("\r\t\x85\u2028\u2029\ufeff") | frozenset(map(chr, range(32))) - {"\n"}
 
 
 def _compose_fast(text: str):
@@ -151,7 +148,7 @@ def _compose_fast(text: str):
     composers build the same nodes (the Python resolver tags scalars for
     both) with the same line and column marks."""
     _parser()
-    if not getattr(yaml, "__with_libyaml__", False) or _UNUSUAL.search(text):
+    if not getattr(yaml, "__with_libyaml__", False) or not _UNUSUAL.isdisjoint(text):
         return _SLOW
     try:
         depth = 0
