@@ -180,11 +180,40 @@ def write_atomic(path: str, text: str) -> None:
 
 
 def package_version() -> str:
+    version = _installed_version()
+    if version:
+        return version
     try:
         from importlib.metadata import version
         return version("walk2roll")
     except Exception:   # running from a source tree without an install
         return "unknown"
+
+
+def _installed_version():
+    """The Version: of the first walk2roll-*.dist-info on sys.path (the one
+    importlib.metadata reads), or None. Read here because importing
+    importlib.metadata brings the email package to parse that file: ~20 ms,
+    a fifth of a `--version`. Anything else (an egg-info, a zip) is left to
+    importlib.metadata."""
+    for entry in sys.path:
+        folder = entry or "."
+        try:
+            names = sorted(n for n in os.listdir(folder) if n.startswith("walk2roll-") and n.endswith(".dist-info"))
+        except OSError:
+            continue
+        if names:
+            try:
+                with open(os.path.join(folder, names[0], "METADATA"), encoding="utf-8") as fh:
+                    for line in fh:
+                        if not line.strip():    # the headers end at the first empty line
+                            break
+                        if line.startswith("Version:"):
+                            return line.split(":", 1)[1].strip()
+            except OSError:
+                pass
+            return None
+    return None
 
 
 def version_text(prog: str, spec_path: str | None = None) -> str:
