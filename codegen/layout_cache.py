@@ -39,16 +39,25 @@ def store(model) -> str:
     Raises OSError when the cache folder cannot be written."""
     path = path_for(model.spec_hash)
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    text = json.dumps(entry(model), indent=1, sort_keys=True) + "\n"
+    data = entry(model)
     try:
         with open(path, encoding="utf-8") as fh:
-            if fh.read() == text:
-                return path
+            stored = json.load(fh)
+        # An entry holding the same JSON values is not written again. They
+        # are compared in the compact encoding, exact for every type and
+        # float and encoded in C, where the indented text below is encoded
+        # in Python and took a twentieth of a generator run to make.
+        if _compact(stored) == _compact(data):
+            return path
     except (OSError, ValueError):
         pass
     from .cli_common import write_atomic
-    write_atomic(path, text)
+    write_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
     return path
+
+
+def _compact(data) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
 def lookup(spec_hash: int):

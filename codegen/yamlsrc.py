@@ -191,7 +191,7 @@ class _Builder:
             raise _Limit(self._p(node), f"the spec expands to more than {MAX_NODES:,} YAML nodes "
                          "(aliases repeat whole subtrees); the default spec has about 440")
         if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
-            if any(n is node for n in self.path):
+            if node in self.path:    # nodes compare by identity
                 raise _Limit(self._p(self.path[-1]), "a YAML alias refers to a collection that contains it "
                              f"(the anchor on line {self._p(node)[0]}): the value would be infinite")
             if len(self.path) >= MAX_DEPTH:
