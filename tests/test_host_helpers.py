@@ -5,15 +5,36 @@ import subprocess
 import sys
 import time
 
+from inproc import run_main
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SPEC = os.path.join(ROOT, "gait.yaml")
+
+# The verbs that only read and write files run through w2r-host's real
+# entry point in this process (tests/inproc.py: the same status, stdout and
+# stderr as the process, tests/test_inproc.py): a process each costs about
+# 0.5 s of CPU for plot (matplotlib's import), 0.1 s for analyze. monitor,
+# send, get, set and ports open or list serial ports, wait in real time, or
+# handle signals and terminals: those stay processes.
+FILE_VERBS = frozenset({"decode", "analyze", "plot"})
 
 
 def cli(*args):
     return [sys.executable, "-m", "w2r.host.cli", *map(str, args)]
 
 
+def verb_of(args):
+    """The verb of a w2r-host command line (the top level has no option
+    taking a value, so it is the first word not starting with -)."""
+    return next((str(a) for a in args if not str(a).startswith("-")), None)
+
+
 def run(*args, timeout=60, cwd=None):
+    """`w2r-host ARGS` in ROOT (or cwd) as a CompletedProcess. timeout only
+    bounds a process: the file verbs run here and do not wait on anything."""
+    if verb_of(args) in FILE_VERBS:
+        from w2r.host.cli import main
+        return run_main(main, args, cwd=cwd or ROOT, prog="w2r-host")
     return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=cwd or ROOT)
 
 
