@@ -20,9 +20,9 @@ What makes it the process's outcome and not an approximation:
   temporary files during the run and sys.stdin/stdout/stderr are fresh
   text streams on them, so what is written through sys.__stderr__, a C
   extension or a child process is caught too, ``isatty()`` is False as
-  under ``capture_output=True``, and ``fileno()`` works; the bytes are
-  encoded and decoded as the child and subprocess would (universal
-  newlines included);
+  under ``capture_output=True``, and ``fileno()`` works; the streams are
+  buffered, and the bytes encoded and decoded, as a child's on pipes and
+  subprocess's text mode would (universal newlines included);
 - stdin is empty (as ``stdin=DEVNULL``) unless text is given;
 - cwd and env (env replaces the whole environment, as for subprocess.run)
   are set for the run and restored afterwards, also on failure; sys.argv is
@@ -33,6 +33,7 @@ What makes it the process's outcome and not an approximation:
   propagates and fails the test, with what the run had printed attached.
 """
 import contextlib
+import functools
 import io
 import locale
 import os
@@ -114,14 +115,22 @@ class _Captured:
         self._saved = (sys.stdin, sys.stdout, sys.stderr)
         for fd, f in enumerate(self._files):
             os.dup2(f.fileno(), fd)
-        # Unbuffered at the text level (write_through) so the order of
-        # writes through Python and straight to the fd is kept.
+        # Buffered as a child's streams on pipes are (stdout in blocks of the
+        # pipe's size, stderr by line; neither with PYTHONUNBUFFERED), so
+        # writes through Python and straight to the fd come out in the
+        # child's order.
+        unbuffered = bool(os.environ.get("PYTHONUNBUFFERED"))
+
+        def stream(fd, errors, line):
+            raw = io.FileIO(fd, "w", closefd=False)
+            if unbuffered:
+                return io.TextIOWrapper(raw, encoding=self._enc, errors=errors, write_through=True)
+            return io.TextIOWrapper(io.BufferedWriter(raw, _pipe_block()), encoding=self._enc, errors=errors,
+                                    line_buffering=line)
         self._streams = (
             io.TextIOWrapper(io.BufferedReader(io.FileIO(0, "r", closefd=False)), encoding=self._enc),
-            io.TextIOWrapper(io.FileIO(1, "w", closefd=False), encoding=self._enc, errors=out_errors,
-                             write_through=True),
-            io.TextIOWrapper(io.FileIO(2, "w", closefd=False), encoding=self._enc, errors=err_errors,
-                             write_through=True),
+            stream(1, out_errors, False),
+            stream(2, err_errors, True),
         )
         sys.stdin, sys.stdout, sys.stderr = self._streams
         return self
@@ -144,6 +153,18 @@ class _Captured:
             f.close()
         self.stdout, self.stderr = texts
         return False
+
+
+@functools.cache
+def _pipe_block():
+    # the buffer size open() gives a stream on a pipe (its st_blksize)
+    r, w = os.pipe()
+    try:
+        size = os.fstat(w).st_blksize
+        return size if size > 1 else io.DEFAULT_BUFFER_SIZE
+    finally:
+        os.close(r)
+        os.close(w)
 
 
 def _flush(stream):
