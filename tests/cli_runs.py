@@ -1,8 +1,11 @@
 """The real tools as the twin tests run them: w2r-hil as a subprocess, its
-CSV as rows, and w2r-host analyze of a run from its mode request on."""
+CSV as rows, and w2r-host analyze of a run from its mode request on (a
+file verb: through its real entry point in this process, tests/inproc.py)."""
 import csv
 import subprocess
 import sys
+
+from inproc import run_main
 
 
 def hil(*args, timeout=600):
@@ -31,7 +34,7 @@ def analyze_from(spec, t0, duration, tmp_path, taken=False):
         assert float(kept[first].split(",", 1)[0]) > t0 + 0.3, "homing should hold the request for a while"
         kept = [kept[0]] + kept[first:]
     (tmp_path / "from_mode.csv").write_text("\n".join(kept) + "\n")
-    a = subprocess.run([sys.executable, "-m", "w2r.host.cli", "analyze", str(tmp_path / "from_mode.csv"),
-                        "--spec", str(spec)], capture_output=True, text=True, timeout=120)
+    from w2r.host.cli import main
+    a = run_main(main, ["analyze", tmp_path / "from_mode.csv", "--spec", spec], prog="w2r-host")
     assert a.returncode == 0, a.stderr
     return a
