@@ -43,6 +43,12 @@ CASES = {
 }
 
 
+# The console script is the same main behind another argv[0]: a success, an
+# error and argparse's usage (which names the program) show it; every case
+# through it would cost a fresh interpreter each for nothing more.
+CONSOLE_SCRIPT_TOO = ("valid", "several-errors", "bad-option")
+
+
 def _case(name, tmp_path, text):
     """(argv, cwd, env, prepare): prepare() puts the folder back into the
     state the run starts from (each runner gets the same one)."""
@@ -108,10 +114,9 @@ def _process(cmd, argv, cwd, env):
 @pytest.mark.parametrize("name", list(CASES))
 def test_in_process_run_is_the_process(tmp_path, default_spec_text, name):
     argv, cwd, env, prepare = _case(name, tmp_path, default_spec_text)
-    runners = {
-        "python -m w2r.codegen.cli": lambda: _process([sys.executable, "-m", "w2r.codegen.cli"], argv, cwd, env),
-        "w2r-codegen": lambda: _process([_console_script()], argv, cwd, env),
-    }
+    runners = {"python -m w2r.codegen.cli": lambda: _process([sys.executable, "-m", "w2r.codegen.cli"], argv, cwd, env)}
+    if name in CONSOLE_SCRIPT_TOO:
+        runners["w2r-codegen"] = lambda: _process([_console_script()], argv, cwd, env)
     here, environ = os.getcwd(), dict(os.environ)
     prepare()
     r = codegen(*argv, cwd=cwd, env=env)

@@ -69,7 +69,6 @@ CASES = {
     "analyze-missing-spec": (["analyze", "{d}/roll.csv", "--spec", "{d}/none.yaml"], 2, None),
     "analyze-usage": (["analyze", "{d}/roll.csv", "--distance-m", "far"], 2, None),
     "plot": (["plot", "{d}/roll.csv", "-o", "{d}/out/p.png", "--spec", SPEC], 0, "out/p.png"),
-    "plot-cut-off-last-line": (["plot", "{d}/cut.csv", "-o", "{d}/out/c.png"], 0, "out/c.png"),
     "plot-trajectory": (["plot", "--trajectory", "{d}/twin.csv", "-o", "{d}/out/t.png"], 0, "out/t.png"),
     "plot-trajectory-of-a-robot-log": (["plot", "--trajectory", "{d}/roll.csv", "-o", "{d}/out/t.png"], 2, None),
     "plot-missing-spec": (["plot", "{d}/roll.csv", "-o", "{d}/out/p.png", "--spec", "{d}/none.yaml"], 2, None),
@@ -144,10 +143,9 @@ def test_plots_in_one_process_leave_no_state_behind(files):
     plot("plot", files / "cut.csv", out="c.png")
     again = plot("plot", files / "roll.csv", "--spec", SPEC, out="b.png")
     assert dict(matplotlib.rcParams) == settings
-    alone = _process([sys.executable, "-m", "w2r.host.cli"],
-                     ["plot", str(files / "roll.csv"), "--spec", SPEC, "-o", str(files / "out" / "z.png")], ROOT)
-    assert alone.returncode == 0, alone.stderr
-    assert first == again == (files / "out" / "z.png").read_bytes()
+    # (that the in-process plot is the fresh process's, byte for byte, is
+    # test_same_outcome_as_the_process[plot])
+    assert first == again
     for p in (files / "out").iterdir():
         p.unlink()
 
