@@ -88,87 +88,91 @@ def plot(log, out_path: str, spec_states=(), robot_name="", spec_path="") -> Non
     breaks = {a for a, _ in segs[1:]}
     fig, axes = plt.subplots(4, 1, figsize=(11, 8.5), sharex=True,
                              gridspec_kw={"height_ratios": [3, 3, 2, 0.8]})
-    fig.suptitle(title_of(log, robot_name, spec_path), fontsize=10, x=0.01, ha="left")
-    ax = axes[0]
-    body = log.cols["body_deg"]
-    bx, by = _broken(x, body, wrap=180, breaks=breaks)
-    ax.plot(bx, by, color="tab:purple", lw=1.2, label=r"$\theta_G$")
-    ax.axhline(0, color="0.6", lw=0.6)
-    ax.set_ylabel(r"$\theta_G$ (deg)")
-    lo, hi = min(body), max(body)
-    if hi - lo > 180 or max(abs(lo), abs(hi)) > 150:
-        ax.set_ylim(-185, 185)       # rolling: the whole circle
-        ax.set_yticks([-180, -90, 0, 90, 180])
-    else:                            # walking: scaled to the data
-        pad = max(2.0, 0.1 * (hi - lo))
-        ax.set_ylim(lo - pad, hi + pad)
-    ax.legend(loc="upper right", fontsize=8)
+    # closed however the drawing ends: a caller that goes on in the same
+    # process (a test worker drawing many plots) keeps no failed figure
+    try:
+        fig.suptitle(title_of(log, robot_name, spec_path), fontsize=10, x=0.01, ha="left")
+        ax = axes[0]
+        body = log.cols["body_deg"]
+        bx, by = _broken(x, body, wrap=180, breaks=breaks)
+        ax.plot(bx, by, color="tab:purple", lw=1.2, label=r"$\theta_G$")
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.set_ylabel(r"$\theta_G$ (deg)")
+        lo, hi = min(body), max(body)
+        if hi - lo > 180 or max(abs(lo), abs(hi)) > 150:
+            ax.set_ylim(-185, 185)       # rolling: the whole circle
+            ax.set_yticks([-180, -90, 0, 90, 180])
+        else:                            # walking: scaled to the data
+            pad = max(2.0, 0.1 * (hi - lo))
+            ax.set_ylim(lo - pad, hi + pad)
+        ax.legend(loc="upper right", fontsize=8)
 
-    ax = axes[1]
-    for leg, color in (("front", "tab:blue"), ("rear", "tab:orange")):
-        ax.plot(*_broken(x, log.cols[f"{leg}_deg"], breaks=breaks), color=color, lw=1.2, label=f"{leg} leg")
-        ax.plot(*_broken(x, log.cols[f"{leg}_target_deg"], breaks=breaks), color=color, lw=1.0, ls="--",
-                alpha=0.8, label=f"{leg} target")
-    ax.set_ylabel("leg angle (deg)")
-    ax.legend(loc="upper right", fontsize=8, ncol=2)
+        ax = axes[1]
+        for leg, color in (("front", "tab:blue"), ("rear", "tab:orange")):
+            ax.plot(*_broken(x, log.cols[f"{leg}_deg"], breaks=breaks), color=color, lw=1.2, label=f"{leg} leg")
+            ax.plot(*_broken(x, log.cols[f"{leg}_target_deg"], breaks=breaks), color=color, lw=1.0, ls="--",
+                    alpha=0.8, label=f"{leg} target")
+        ax.set_ylabel("leg angle (deg)")
+        ax.legend(loc="upper right", fontsize=8, ncol=2)
 
-    ax = axes[2]
-    for leg, color in (("front", "tab:blue"), ("rear", "tab:orange")):
-        ax.plot(*_broken(x, [100.0 * d for d in log.cols[f"{leg}_duty"]], breaks=breaks), color=color, lw=1.0,
-                label=f"{leg} duty")
-    ax.axhline(0, color="0.6", lw=0.6)
-    ax.set_ylabel("duty (%)")
-    ax.set_ylim(-105, 105)
-    ax.legend(loc="upper right", fontsize=8, ncol=2)
+        ax = axes[2]
+        for leg, color in (("front", "tab:blue"), ("rear", "tab:orange")):
+            ax.plot(*_broken(x, [100.0 * d for d in log.cols[f"{leg}_duty"]], breaks=breaks), color=color, lw=1.0,
+                    label=f"{leg} duty")
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.set_ylabel("duty (%)")
+        ax.set_ylim(-105, 105)
+        ax.legend(loc="upper right", fontsize=8, ncol=2)
 
-    ax = axes[3]
-    states = log.cols["state"]
-    order = list(spec_states) + sorted(set(states) - set(spec_states))
-    colors = state_colors(order)
-    span = (x[-1] - x[0]) if len(x) > 1 else 1.0
-    for a, e in segs:
-        start = a
-        for k in range(a + 1, e + 1):
-            if k == e or states[k] != states[start]:
-                x0 = x[start]
-                x1 = x[k] if k < e else x[e - 1]
-                ax.axvspan(x0, x1, color=colors[states[start]], alpha=0.85, lw=0)
-                if span > 0 and (x1 - x0) / span > 0.025:
-                    ax.text((x0 + x1) / 2, 0.5, states[start], ha="center", va="center", fontsize=8,
-                            color="white", weight="bold")
-                start = k
-    ax.set_yticks([])
-    ax.set_ylabel("state", rotation=0, ha="right", va="center")
-    seen = [s for s in order if s in set(states)]
-    handles = [plt.Rectangle((0, 0), 1, 1, color=colors[s]) for s in seen]
-    ax.legend(handles, seen, loc="upper center", bbox_to_anchor=(0.5, -0.9), ncol=min(10, len(seen)),
-              fontsize=8, frameon=False)
-    if len(segs) > 1:
-        ax.set_xlabel("run time (s): segments end to end, each restart of the device marked")
-    else:
-        ax.set_xlabel("t (s), device time")
-    for n, (xs, t0) in enumerate(starts[1:], start=2):
-        for a_ in axes:
-            a_.axvline(xs, color="0.2", lw=1.0, ls=":")
-        axes[0].annotate(f"restart: segment {n}", (xs, 1.0), xycoords=("data", "axes fraction"),
-                         xytext=(3, -10), textcoords="offset points", fontsize=7, color="0.2")
-    for k, name in fault_onsets(log):
-        for a_ in axes:
-            a_.axvline(x[k], color="red", lw=1.2)
-        axes[0].annotate(f"fault {name} at {log.cols['t_s'][k]:.2f} s", (x[k], 0.0),
-                         xycoords=("data", "axes fraction"), xytext=(3, 4), textcoords="offset points",
-                         fontsize=8, color="red", weight="bold")
-    if len(x) > 1 and x[-1] > x[0]:
-        ax.set_xlim(x[0], x[-1])
-    for a_ in axes[:3]:
-        a_.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out_path, dpi=110)
-    plt.close(fig)
-    return {"x": x, "state_colors": {s: colors[s] for s in seen}, "restarts": [xs for xs, _ in starts[1:]],
-            "faults": [(x[k], name) for k, name in fault_onsets(log)],
-            "title": fig._suptitle.get_text(), "xlabel": axes[-1].get_xlabel(),
-            "axes": [(a_.get_ylabel(), a_.get_ylim()) for a_ in axes]}
+        ax = axes[3]
+        states = log.cols["state"]
+        order = list(spec_states) + sorted(set(states) - set(spec_states))
+        colors = state_colors(order)
+        span = (x[-1] - x[0]) if len(x) > 1 else 1.0
+        for a, e in segs:
+            start = a
+            for k in range(a + 1, e + 1):
+                if k == e or states[k] != states[start]:
+                    x0 = x[start]
+                    x1 = x[k] if k < e else x[e - 1]
+                    ax.axvspan(x0, x1, color=colors[states[start]], alpha=0.85, lw=0)
+                    if span > 0 and (x1 - x0) / span > 0.025:
+                        ax.text((x0 + x1) / 2, 0.5, states[start], ha="center", va="center", fontsize=8,
+                                color="white", weight="bold")
+                    start = k
+        ax.set_yticks([])
+        ax.set_ylabel("state", rotation=0, ha="right", va="center")
+        seen = [s for s in order if s in set(states)]
+        handles = [plt.Rectangle((0, 0), 1, 1, color=colors[s]) for s in seen]
+        ax.legend(handles, seen, loc="upper center", bbox_to_anchor=(0.5, -0.9), ncol=min(10, len(seen)),
+                  fontsize=8, frameon=False)
+        if len(segs) > 1:
+            ax.set_xlabel("run time (s): segments end to end, each restart of the device marked")
+        else:
+            ax.set_xlabel("t (s), device time")
+        for n, (xs, t0) in enumerate(starts[1:], start=2):
+            for a_ in axes:
+                a_.axvline(xs, color="0.2", lw=1.0, ls=":")
+            axes[0].annotate(f"restart: segment {n}", (xs, 1.0), xycoords=("data", "axes fraction"),
+                             xytext=(3, -10), textcoords="offset points", fontsize=7, color="0.2")
+        for k, name in fault_onsets(log):
+            for a_ in axes:
+                a_.axvline(x[k], color="red", lw=1.2)
+            axes[0].annotate(f"fault {name} at {log.cols['t_s'][k]:.2f} s", (x[k], 0.0),
+                             xycoords=("data", "axes fraction"), xytext=(3, 4), textcoords="offset points",
+                             fontsize=8, color="red", weight="bold")
+        if len(x) > 1 and x[-1] > x[0]:
+            ax.set_xlim(x[0], x[-1])
+        for a_ in axes[:3]:
+            a_.grid(True, alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out_path, dpi=110)
+        return {"x": x, "state_colors": {s: colors[s] for s in seen}, "restarts": [xs for xs, _ in starts[1:]],
+                "faults": [(x[k], name) for k, name in fault_onsets(log)],
+                "title": fig._suptitle.get_text(), "xlabel": axes[-1].get_xlabel(),
+                "axes": [(a_.get_ylabel(), a_.get_ylim()) for a_ in axes]}
+    finally:
+        plt.close(fig)
 
 
 def _spec_info(path):
