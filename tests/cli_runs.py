@@ -1,18 +1,16 @@
-"""The real tools as the twin tests run them: `w2r-hil run` through its
-entry point in this process, its CSV as rows, and w2r-host analyze of a run
-from its mode request on."""
+"""The real tools as the twin tests run them: `w2r-hil run` and w2r-host
+analyze (of a run from its mode request on) through their real entry
+points in this process (tests/inproc.py), and the CSV as rows."""
 import csv
-import subprocess
-import sys
 
-from codegen_runs import run_main
+from inproc import run_main
 from w2r.hil import cli as hil_cli
 
 
 def hil_run(*args, cwd=None, env=None):
     """`w2r-hil run ARGS` through its real entry point in this process, as
-    the CompletedProcess of the process (codegen_runs.run_main; shown the
-    same by tests/test_codegen_runs.py). A fresh interpreter costs a replay
+    the CompletedProcess of the process (inproc.run_main; shown the same
+    by tests/test_codegen_runs.py). A fresh interpreter costs a replay
     ~0.2 s of CPU; the replay itself a few ms.
 
     Not for --sanitize: the sanitized build needs its runtime preloaded, so
@@ -45,7 +43,7 @@ def analyze_from(spec, t0, duration, tmp_path, taken=False):
         assert float(kept[first].split(",", 1)[0]) > t0 + 0.3, "homing should hold the request for a while"
         kept = [kept[0]] + kept[first:]
     (tmp_path / "from_mode.csv").write_text("\n".join(kept) + "\n")
-    a = subprocess.run([sys.executable, "-m", "w2r.host.cli", "analyze", str(tmp_path / "from_mode.csv"),
-                        "--spec", str(spec)], capture_output=True, text=True, timeout=120)
+    from w2r.host.cli import main
+    a = run_main(main, ["analyze", tmp_path / "from_mode.csv", "--spec", spec], prog="w2r-host")
     assert a.returncode == 0, a.stderr
     return a

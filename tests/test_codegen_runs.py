@@ -2,7 +2,10 @@
 use, gives what the real process gives: for the same argv (so the same paths
 in the messages), cwd and environment, the same exit status, stdout and
 stderr, byte for byte, and the same files, as `python -m w2r.codegen.cli`
-and as the installed `w2r-codegen` console script."""
+and as the installed `w2r-codegen` console script. So does
+cli_runs.hil_run, the in-process `w2r-hil run` of the HIL and twin tests,
+as `python -m w2r.hil.cli run`, and it leaves the test process as it found
+it. Both go through tests/inproc.run_main."""
 import io
 import os
 import re
@@ -41,6 +44,12 @@ CASES = {
     "version": 0,                # argparse's parser.exit(0) after printing
     "relative-in-cwd-env": 0,    # cwd= and env= as a call site passes them
 }
+
+
+# The console script is the same main behind another argv[0]: a success, an
+# error and argparse's usage (which names the program) show it; every case
+# through it would cost a fresh interpreter each for nothing more.
+CONSOLE_SCRIPT_TOO = ("valid", "several-errors", "bad-option")
 
 
 def _case(name, tmp_path, text):
@@ -108,10 +117,9 @@ def _process(cmd, argv, cwd, env):
 @pytest.mark.parametrize("name", list(CASES))
 def test_in_process_run_is_the_process(tmp_path, default_spec_text, name):
     argv, cwd, env, prepare = _case(name, tmp_path, default_spec_text)
-    runners = {
-        "python -m w2r.codegen.cli": lambda: _process([sys.executable, "-m", "w2r.codegen.cli"], argv, cwd, env),
-        "w2r-codegen": lambda: _process([_console_script()], argv, cwd, env),
-    }
+    runners = {"python -m w2r.codegen.cli": lambda: _process([sys.executable, "-m", "w2r.codegen.cli"], argv, cwd, env)}
+    if name in CONSOLE_SCRIPT_TOO:
+        runners["w2r-codegen"] = lambda: _process([_console_script()], argv, cwd, env)
     here, environ = os.getcwd(), dict(os.environ)
     prepare()
     r = codegen(*argv, cwd=cwd, env=env)
