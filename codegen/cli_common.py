@@ -28,16 +28,58 @@ def guard(prog: str, fn, argv=None) -> int:
     action back), where a Ctrl-C printed a traceback from an atexit hook or
     killed the process by the signal (exit -2, nothing said). A caller that
     passes its own argv (a test, a script calling main) keeps its Ctrl-C."""
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _redeliver_interrupt(previous_hook)
     try:
         status = fn(argv)
-    except KeyboardInterrupt:
+    except BaseException as e:
+        if not _from_interrupt(e):
+            raise
         # A second Ctrl-C while we say goodbye must not raise a traceback.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         interrupted(prog)
         return INTERRUPTED
+    finally:
+        sys.unraisablehook = previous_hook
     if argv is None:
         _ignore_sigint()
     return status
+
+
+def _from_interrupt(exc) -> bool:
+    """A KeyboardInterrupt, or an error raised because of one: a library
+    that turns the interrupt into its own exception (``raise X from e``) or
+    whose clean-up fails while handling it. Either way it is the user's
+    Ctrl-C, and the one line says so."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _redeliver_interrupt(previous):
+    """An unraisable-exception hook for the run of a command.
+
+    A Ctrl-C whose KeyboardInterrupt is raised inside a finaliser or a
+    weakref callback (an import's module lock being dropped, a __del__) is
+    "ignored" there: Python prints "Exception ignored in ..." with a
+    traceback and the command goes on as if nothing had been pressed. It is
+    delivered again to the main thread instead, where the interrupted code
+    stops and ``guard`` says its one line. From another thread: called here,
+    the handler would run before this hook returns, inside it; that thread
+    needs the interpreter lock this one holds, so it signals only once the
+    hook is done. (Landing in another finaliser, it comes back here.)"""
+    import _thread
+
+    def hook(unraisable):
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            _thread.start_new_thread(_thread.interrupt_main, ())
+            return
+        previous(unraisable)
+    return hook
 
 
 def _ignore_sigint() -> None:

@@ -279,6 +279,56 @@ def test_design_contour(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+DURING_A_FINALISER = r"""
+import os, signal, sys
+# When the command imports MODULE (it is past start-up and at work), a
+# Ctrl-C lands inside a finaliser, where Python would only print "Exception
+# ignored in ..." and go on: as one that lands in an import's module-lock
+# callback does.
+# Or (HOW "translated") a library turns the interrupt into its own error.
+class Finaliser:
+    def __del__(self):
+        signal.raise_signal(signal.SIGINT)
+        for _ in range(3):      # the handler runs here, inside __del__
+            pass
+HOW, MODULE = sys.argv[1:3]
+class At:
+    def find_spec(self, name, path=None, target=None):
+        if name == MODULE:
+            sys.meta_path.remove(self)
+            if HOW == "finaliser":
+                Finaliser()     # dropped at once: its __del__ runs now
+            else:
+                try:
+                    signal.raise_signal(signal.SIGINT)
+                    for _ in range(3):
+                        pass
+                except KeyboardInterrupt as e:
+                    raise ImportError("cannot import " + name) from e
+        return None
+sys.meta_path.insert(0, At())
+import runpy
+sys.argv = sys.argv[3:]
+runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.parametrize("how", ["finaliser", "translated"])
+@pytest.mark.parametrize("tool, module, args", [
+    ("w2r-codegen", "jinja2", ["gait.yaml", "-o", "{tmp}/gen"]),
+    ("w2r-design", "matplotlib.pyplot", ["contour", "gait.yaml", "-o", "{tmp}/c.png"]),
+])
+def test_ctrl_c_inside_a_finaliser_or_translated_still_stops_the_command(tmp_path, tool, module, args, how):
+    # Seen as a flaky test_design_contour: the Ctrl-C landed in an import's
+    # module-lock callback, and the command printed "Exception ignored in"
+    # with a traceback and went on to write its file.
+    argv = [a.format(tmp=tmp_path) for a in args]
+    r = subprocess.run([sys.executable, "-c", DURING_A_FINALISER, how, module, TOOLS[tool], *argv], cwd=ROOT,
+                       capture_output=True, text=True, timeout=HANG_S)
+    assert_interrupted(tool, r.returncode, r.stderr)
+    assert os.listdir(tmp_path) == []
+
+
 TEARDOWN = r"""
 import atexit, os, signal, sys, time
 # registered first, so it runs last: in the interpreter's teardown, after
