@@ -156,11 +156,13 @@ def test_a_spec_error_is_reported_at_its_line(tmp_path, default_spec_text):
 def test_dask_cluster_via_scheduler_survives_a_killed_worker(tmp_path):
     from distributed import Client, LocalCluster
     args = ["--trials", "6", "--seed", "3", "--scenario", "flat", "--duration", "8"]
-    # the same study on a LocalCluster the tune starts itself: batches of 2
-    ref = tune(SPEC, *args, "--workers", "2", "-o", tmp_path / "ref.yaml")
-    assert ref.returncode == 0, ref.stderr
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None) as cluster, Client(cluster) as client:
+        # the same study on the same 2 workers with none killed: batches of
+        # 2 (the tune's own LocalCluster, --workers 2, runs to its result in
+        # test_ctrl_c's teardown case)
+        ref = tune(SPEC, *args, "--scheduler", cluster.scheduler_address, "-o", tmp_path / "ref.yaml")
+        assert ref.returncode == 0, ref.stderr
         out = tmp_path / "out.txt"
         with open(out, "w") as fh:
             proc = subprocess.Popen([sys.executable, "-m", "w2r.codegen.design.cli", "tune", SPEC, *args,
@@ -291,7 +293,9 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_nothing_written(tmp_path, v
         args = ["tune", SPEC, "--trials", "200", "--scenario", "flat", "--duration", "20", "-o", out / "t.yaml"]
         marker = "worker(s)"
     else:
-        args = ["search", "-n", "30", "--seed", "2", "--simulate-top", "4", "--duration", "30", "--spec", SPEC,
+        # one design (four specs: it and the references, each with its own
+        # and the suggested states) of 60 s each: the Ctrl-C lands mid-run
+        args = ["search", "-n", "30", "--seed", "2", "--simulate-top", "1", "--duration", "60", "--spec", SPEC,
                 "-o", out / "d.csv"]
         marker = "simulating"
     rc, err = _interrupt_when([sys.executable, "-m", "w2r.codegen.design.cli", *map(str, args), "--workers", "2"],
