@@ -77,6 +77,8 @@ LONGEST_FIRST = (
     "tests/test_progress.py::test_first_build_and_a_long_hil_run_show_progress_on_a_terminal_only",
     "tests/test_codegen_corpus.py::test_libyaml_path_builds_what_pyyaml_builds",
     "tests/test_packaging.py::test_wheel_builds_without_warnings_and_ships_the_data",
+    "tests/test_tune.py::test_same_seed_one_worker_same_trials_and_same_tuned_spec",
+    "tests/test_ctrl_c.py::test_ctrl_c_in_the_teardown_after_the_outcome_changes_nothing",
 )
 
 
