@@ -9,7 +9,7 @@ generator's outcome (exit status, messages, files) use this; tests about
 the process (console script, Ctrl-C, --help, packaging) keep the process.
 tests/test_codegen_runs.py shows both give the same returncode, stdout and
 stderr."""
-from inproc import exit_status, run_main
+from inproc import run_main
 from w2r.codegen import cli
 
 
@@ -21,4 +21,4 @@ def codegen(*args, cwd=None, env=None):
     return run_main(cli.main, args, cwd=cwd, env=env, prog="w2r-codegen")
 
 
-__all__ = ["codegen", "exit_status"]
+__all__ = ["codegen"]

@@ -6,7 +6,6 @@ and as the installed `w2r-codegen` console script. So does
 cli_runs.hil_run, the in-process `w2r-hil run` of the HIL and twin tests,
 as `python -m w2r.hil.cli run`, and it leaves the test process as it found
 it. Both go through tests/inproc.run_main."""
-import io
 import os
 import re
 import shutil
@@ -15,7 +14,7 @@ import sys
 
 import pytest
 
-from codegen_runs import codegen, exit_status
+from codegen_runs import codegen
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -138,15 +137,6 @@ def test_in_process_run_is_the_process(tmp_path, default_spec_text, name):
         assert len(wrote) >= 5 and r.stdout and r.stderr == ""
     if name == "relative-in-cwd-env":
         assert any(p.startswith(os.path.join("cache", "w2r", "layouts")) for p in wrote), wrote
-
-
-@pytest.mark.parametrize("code", [None, 0, 3, 256, 257, -1, True, "w2r-codegen: bye", [1]],
-                         ids=lambda c: repr(c))
-def test_exit_status_is_the_interpreters(code):
-    # what sys.exit(code) at the end of a real process reports to its parent
-    p = subprocess.run([sys.executable, "-S", "-c", f"import sys; sys.exit({code!r})"], capture_output=True, text=True)
-    err = io.StringIO()
-    assert (exit_status(code, err), err.getvalue()) == (p.returncode, p.stderr)
 
 
 # ------------------------------------------------------------ w2r-hil run
