@@ -38,12 +38,30 @@ def guard(prog: str, fn, argv=None) -> int:
         # A second Ctrl-C while we say goodbye must not raise a traceback.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         interrupted(prog)
-        return INTERRUPTED
+        status = INTERRUPTED
     finally:
         sys.unraisablehook = previous_hook
     if argv is None:
         _ignore_sigint()
+        if status == INTERRUPTED:
+            _forget_unhandled_interrupt()
     return status
+
+
+def _forget_unhandled_interrupt() -> None:
+    """Exit 130 as said, not killed by SIGINT. CPython (3.11) marks a
+    KeyboardInterrupt that leaves code run through PyRun_* as unhandled,
+    even once Python code has caught it: exec() and eval() of a string run
+    that way, and dataclasses and namedtuple build their methods so (a
+    Ctrl-C during an import lands there easily). ``python -m`` then ends
+    the process by re-raising SIGINT whatever sys.exit asked (exit -2, not
+    130). Another PyRun_* call that ends normally clears the mark; only on
+    the way out of an interrupted command."""
+    try:
+        import ctypes
+        ctypes.pythonapi.PyRun_SimpleString(b"")
+    except (ImportError, AttributeError, OSError):    # not CPython: nothing to clear
+        pass
 
 
 def _from_interrupt(exc) -> bool:

@@ -275,13 +275,6 @@ def test_design_contour(tmp_path):
             return "matplotlib" in fh.read()
     until(drawing, "contour to start drawing")
     rc, so, se = ctrl_c(p)
-    # KNOWN, NOT DIAGNOSED: about one suite run in five under load, the
-    # command says its one line and writes nothing but then ends killed by
-    # SIGINT (-2, which a shell reports as 130 too) instead of exit 130.
-    # Everything else the user sees is checked; the status is left open
-    # here only for that case (the finaliser cases above pin 130).
-    if rc == -signal.SIGINT:
-        rc = 130
     assert_interrupted("w2r-design", rc, se)
     assert os.listdir(tmp_path) == []
 
@@ -334,6 +327,44 @@ def test_ctrl_c_inside_a_finaliser_or_translated_still_stops_the_command(tmp_pat
                        capture_output=True, text=True, timeout=HANG_S)
     assert_interrupted(tool, r.returncode, r.stderr)
     assert os.listdir(tmp_path) == []
+
+
+THROUGH_EXEC = r"""
+import sys
+# When the tool imports MODULE, a Ctrl-C lands in code that exec() runs from
+# a string, as dataclasses and namedtuple build their methods (CPython runs
+# it through PyRun_StringFlags): the KeyboardInterrupt comes out of it into
+# the import.
+MODULE = sys.argv[1]
+class At:
+    def find_spec(self, name, path=None, target=None):
+        if name == MODULE:
+            sys.meta_path.remove(self)
+            exec("import signal\nsignal.raise_signal(signal.SIGINT)\nfor _ in range(3):\n    pass\n", {})
+        return None
+sys.meta_path.insert(0, At())
+import runpy
+sys.argv = sys.argv[2:]
+runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.parametrize("tool, module, args", [
+    ("w2r-codegen", "jinja2", ["gait.yaml", "-o", "{tmp}/gen"]),
+    ("w2r-design", "matplotlib.pyplot", ["contour", "gait.yaml", "-o", "{tmp}/c.png"]),
+])
+def test_ctrl_c_out_of_exec_code_exits_130_under_python_m(tmp_path_factory, tool, module, args):
+    # Seen as test_design_contour ending killed by SIGINT (-2) after its one
+    # line: `python -m` (how the tests and `make demo` start the tools)
+    # took the caught interrupt for an unhandled one.
+    probe, out = tmp_path_factory.mktemp("probe"), tmp_path_factory.mktemp("out")
+    (probe / "w2r_exec_probe.py").write_text(THROUGH_EXEC)
+    argv = [a.format(tmp=out) for a in args]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(probe), os.environ.get("PYTHONPATH")])))
+    r = subprocess.run([sys.executable, "-m", "w2r_exec_probe", module, TOOLS[tool], *argv], cwd=ROOT,
+                       capture_output=True, text=True, timeout=HANG_S, env=env)
+    assert_interrupted(tool, r.returncode, r.stderr)
+    assert os.listdir(out) == []
 
 
 TEARDOWN = r"""
