@@ -22,6 +22,16 @@ def hil_run(*args, cwd=None, env=None):
     return run_main(hil_cli.main, ["run", *argv], cwd=cwd, env=env, prog="w2r-hil")
 
 
+def design_run(*args, cwd=None, env=None):
+    """`w2r-design ARGS` through its real entry point in this process
+    (inproc.run_main), for the runs whose point is the outcome of a bad
+    input: the sentence, the status, nothing written. A fresh interpreter
+    costs such a run ~0.45 s of CPU (numpy, the design modules), the check
+    itself a few ms. Runs that start a cluster or a pool stay processes."""
+    from w2r.codegen.design import cli as design_cli
+    return run_main(design_cli.main, [str(a) for a in args], cwd=cwd, env=env, prog="w2r-design")
+
+
 def rows(path):
     with open(path, newline="") as f:
         return list(csv.DictReader(f))

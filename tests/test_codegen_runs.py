@@ -261,3 +261,22 @@ def test_hil_run_refuses_sanitize():
     from cli_runs import hil_run
     with pytest.raises(ValueError, match="--sanitize"):
         hil_run("--sanitize", "--imu", REC, "--csv", "/dev/null")
+
+
+# ------------------------------------------------------------ w2r-design, bad input
+
+@pytest.mark.parametrize("argv", [
+    ["tune", "gait.yaml", "--trials", "8", "--tune", "nosuch", "-o", "{tmp}/t.yaml"],
+    ["search", "-n", "3", "--simulate-top", "5", "-o", "{tmp}/d.csv"],
+    ["tune", "gait.yaml", "--scheduler", "tcp://127.0.0.1:9", "-o", "{tmp}/t.yaml"],
+    ["tune"],
+], ids=["unknown-tunable", "simulate-more-than-searched", "unreachable-scheduler", "usage"])
+def test_in_process_design_run_is_the_process(tmp_path, argv):
+    from cli_runs import design_run
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    here = design_run(*argv, cwd=ROOT)
+    assert here.returncode == 2 and here.stderr.startswith(("w2r-design: ", "usage: w2r-design")), here.stderr
+    assert list(tmp_path.iterdir()) == []
+    real = _process([sys.executable, "-m", "w2r.codegen.design.cli"], argv, ROOT, None)
+    assert (here.returncode, here.stdout, here.stderr) == real
+    assert list(tmp_path.iterdir()) == []

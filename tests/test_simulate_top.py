@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from cli_runs import analyze_from
+from cli_runs import analyze_from, design_run
 
 from w2r.codegen import load_spec
 
@@ -121,7 +121,7 @@ def test_the_table_figures_are_what_the_twin_gives_for_the_written_spec(sim, tmp
      "--scheduler tcp://127.0.0.1:9: cannot reach the Dask scheduler"),
 ])
 def test_bad_input_is_one_sentence_exit_2_nothing_written(tmp_path, extra, fragment):
-    r = design("search", *extra, "-o", tmp_path / "designs.csv", timeout=300)
+    r = design_run("search", *extra, "-o", tmp_path / "designs.csv", cwd=ROOT)
     assert r.returncode == 2, r.stdout + r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("w2r-design: ") and fragment in lines[0], r.stderr

@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from cli_runs import analyze_from
+from cli_runs import analyze_from, design_run
 
 from w2r.codegen import load_spec
 
@@ -102,7 +102,7 @@ def test_tuned_spec_runs_in_the_twin_with_the_reported_figures(local_run, tmp_pa
 ])
 def test_bad_input_is_one_sentence_exit_2_nothing_written(tmp_path, extra, fragment):
     out = tmp_path / "tuned.yaml"
-    r = tune(SPEC, *SMALL, "-o", out, *extra, timeout=120)
+    r = design_run("tune", SPEC, *SMALL, "-o", out, *extra, cwd=ROOT)
     assert r.returncode == 2, r.stdout + r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("w2r-design: ") and fragment in lines[0], r.stderr
@@ -130,7 +130,8 @@ def test_a_listener_that_is_not_a_dask_scheduler_is_one_sentence_exit_2(tmp_path
 
     threading.Thread(target=serve, daemon=True).start()
     try:
-        r = tune(SPEC, *SMALL, "-o", tmp_path / "tuned.yaml", "--scheduler", f"tcp://127.0.0.1:{port}", timeout=120)
+        r = design_run("tune", SPEC, *SMALL, "-o", tmp_path / "tuned.yaml", "--scheduler", f"tcp://127.0.0.1:{port}",
+                       cwd=ROOT)
     finally:
         srv.close()
     assert r.returncode == 2, r.stdout + r.stderr
@@ -143,7 +144,7 @@ def test_a_listener_that_is_not_a_dask_scheduler_is_one_sentence_exit_2(tmp_path
 def test_a_spec_error_is_reported_at_its_line(tmp_path, default_spec_text):
     spec = tmp_path / "gait.yaml"
     spec.write_text(default_spec_text.replace("  theta_S2: [-60, -10]", "  theta_S2: [-60, -40]"))
-    r = tune(spec, *SMALL, "-o", tmp_path / "tuned.yaml", timeout=120)
+    r = design_run("tune", spec, *SMALL, "-o", tmp_path / "tuned.yaml", cwd=ROOT)
     assert r.returncode == 2
     lines = default_spec_text.split("\n")
     line = lines.index("  theta_S2: [-60, -10]") + 1
