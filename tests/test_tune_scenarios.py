@@ -4,11 +4,10 @@ tune when the command line names none, replaced as a whole by --scenario,
 and not part of the firmware (same generated files, same spec hash)."""
 import os
 import re
-import subprocess
-import sys
 
 import pytest
 
+from cli_runs import design_run
 from codegen_runs import codegen as run_codegen
 from test_codegen_invalid import pos_of
 from w2r.codegen import load_spec
@@ -28,8 +27,9 @@ def codegen(spec, out):
 
 
 def tune(*args):
-    return subprocess.run([sys.executable, "-m", "w2r.codegen.design.cli", "tune", *map(str, args)],
-                          capture_output=True, text=True, timeout=600, cwd=ROOT)
+    # in this process: the outcome (sentence, status, the scenarios a
+    # one-trial tune ran) is the point, not the process
+    return design_run("tune", *args, cwd=ROOT)
 
 
 CASES = [
