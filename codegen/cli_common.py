@@ -17,8 +17,9 @@ import sys
 INTERRUPTED = 130
 
 
-def guard(prog: str, fn, argv=None) -> int:
-    """Run ``fn(argv)``; Ctrl-C becomes one line and exit 130.
+def guard(prog: str, fn, argv=None, detail: str = "") -> int:
+    """Run ``fn(argv)``; Ctrl-C becomes one line (``PROG: interrupted`` and
+    ``detail``) and exit 130.
 
     ``argv`` None is the process's own command line (a console script,
     ``python -m``): once ``fn`` has returned, the outcome is decided, its
@@ -37,7 +38,7 @@ def guard(prog: str, fn, argv=None) -> int:
             raise
         # A second Ctrl-C while we say goodbye must not raise a traceback.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        interrupted(prog)
+        interrupted(prog, detail)
         status = INTERRUPTED
     finally:
         sys.unraisablehook = previous_hook

@@ -386,9 +386,6 @@ def _main(argv=None):
         # `w2r-hil run ... | head`: the CSV is written; the reader left
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except KeyboardInterrupt:
-        print("%s: interrupted" % PROG, file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -206,7 +206,8 @@ def cmd_search(args):
 
 def main(argv=None) -> int:
     from ..cli_common import guard
-    return guard("w2r-design", _main, argv)
+    # every verb writes its files whole at its end, or none
+    return guard("w2r-design", _main, argv, detail="; nothing written")
 
 
 def _main(argv=None) -> int:
@@ -219,17 +220,13 @@ def _main(argv=None) -> int:
         return int(exc.code or 0) if exc.code in (0, None) else 2
     verbs = {"contour": cmd_contour, "metrics": cmd_metrics, "search": cmd_search, "suggest": cmd_suggest,
              "tune": cmd_tune}
-    # Once the outcome is said, a Ctrl-C in the process's teardown (Dask's
-    # and multiprocessing's atexit hooks among it) changes it no more:
-    # cli_common.guard.
+    # Ctrl-C, here or in the process's teardown (Dask's and
+    # multiprocessing's atexit hooks among it): cli_common.guard.
     try:
         return verbs[args.verb](args)
     except UserError as exc:
         print(f"w2r-design: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("w2r-design: interrupted; nothing written", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":
