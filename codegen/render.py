@@ -228,13 +228,18 @@ def _pyrepr(value) -> str:
     one, which it rebuilds for every part at every level of nesting (80 %
     of a render). For plain data (dicts, lists, strings, numbers, None)
     whose dicts are already in sorted order the two are the same text."""
+    return _printer().pformat(_key_sorted(value))
+
+
+@functools.lru_cache(maxsize=None)   # one class for every render of a process
+def _printer():
     import pprint
 
     class Printer(pprint.PrettyPrinter):
         def format(self, obj, context, maxlevels, level):
             return repr(obj), True, False
 
-    return Printer(width=100, sort_dicts=False).pformat(_key_sorted(value))
+    return Printer(width=100, sort_dicts=False)
 
 
 _DICT_ATTRIBUTES = frozenset(dir(dict))
