@@ -348,7 +348,13 @@ def _penalty(result, objective) -> float:
     and the fewer revolutions or metres made, the worse; so the sampler
     learns where the gait fails instead of ignoring those trials."""
     runs = result["runs"]
-    n_bad = len(result["failed"].split("; ")) if runs else 10
+    if runs and "success" in result:
+        # --robust: one reason names the members' verdict as a whole, so
+        # count the failed members; otherwise a trial with 1 of 16 members
+        # rolling on and one with 15 told the sampler the same
+        n_bad = round((1.0 - result["success"]) * len(runs))
+    else:
+        n_bad = len(result["failed"].split("; ")) if runs else 10
     progress = sum(max(0.0, min(r["distance_m"], 10.0)) for r in runs) / len(runs) if runs else 0.0
     if objective == "cot":
         return 1000.0 * (1 + n_bad) - 10.0 * progress

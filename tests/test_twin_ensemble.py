@@ -168,3 +168,17 @@ def test_robust_tune_usage_errors(tmp_path, args, message):
     r = design_run("tune", SPEC, *args, "--trials", "2", "--workers", "1", "-o", out)
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert not out.exists()
+
+
+def test_a_failed_robust_trial_tells_the_sampler_how_many_members_failed():
+    # A robust trial's failure is one verdict over its members; the sampler
+    # must still learn that 1 failed member of 16 is nearer a gait than 15.
+    from w2r.hil.tune import _penalty
+    run = {"distance_m": 1.0}
+
+    def trial(bad):
+        return {"runs": [run] * 16, "failed": f"{bad} of 16 members failed (quantile 1)", "success": (16 - bad) / 16}
+    for objective, worse in (("cot", max), ("speed", min)):
+        told = [_penalty(trial(bad), objective) for bad in (1, 8, 15)]
+        assert worse(told) == told[-1] and len(set(told)) == 3, (objective, told)
+        assert told == sorted(told, reverse=objective == "speed")
