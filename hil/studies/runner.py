@@ -146,7 +146,15 @@ class DaskRunner:
         try:
             self.client.close()
             if self.cluster is not None:
-                self.cluster.close()
+                try:
+                    self.cluster.close()
+                except TimeoutError:
+                    # On a loaded machine a worker can take longer than the
+                    # nanny's 5 s to exit after its kill (seen twice with 2
+                    # niced workers at load 6): the kill was sent, only the
+                    # wait ran out, and no process was left. Raised, it threw
+                    # away a finished 200-trial tune before tuned.yaml.
+                    pass
         finally:
             if old is not None:
                 signal.signal(signal.SIGINT, old)
