@@ -172,7 +172,20 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
     if state is not None and gait_row < len(keep):
         s0 = state[keep[gait_row]]
         first_change = next((ts[j] for j in range(gait_row + 1, len(keep)) if state[keep[j]] != s0), None)
-    return {"gait_row": gait_row, "first_change_s": first_change, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
+    duty = float((getattr(model, "homing", None) or {}).get("duty", 0) or 0)
+    events = _events(ts, [mode[k] for k in keep], None if state is None else [state[k] for k in keep],
+                     _floats([log.cols["t_state_s"][k] for k in keep]) if "t_state_s" in log.cols else None,
+                     [log.cols["front_duty"][k] for k in keep], [log.cols["rear_duty"][k] for k in keep], duty)
+    # a request that waited for homing: the twin takes it its own homing's
+    # end plus the log's wait after the robot's (trial_task), not at a fixed
+    # time, nor at the replay's next link poll (100 ms steps)
+    home_s = next((te for kind, te in events if kind == "home"), None)
+    gait_s = next((te for kind, te in events if kind.startswith("state ") and te >= (home_s or 0.0)), None)
+    wait = None
+    if waited and home_s is not None and gait_s is not None and gait_s > home_s:
+        wait = {"home_s": home_s, "after_s": gait_s - home_s, "mode": schedule[0][1]}
+    return {"gait_row": gait_row, "first_change_s": first_change, "events": events, "homing_duty": duty,
+            "wait": wait, "step_s": med, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
             "body": [log.cols["body_deg"][k] for k in keep], "schedule": schedule, "end_s": ts[-1],
             "notes": notes, "rows": len(keep), "sha256": digest, "segment": pick + 1}
 
@@ -195,6 +208,48 @@ def _homing_end(log, a, b, model):
     return last
 
 
+def _floats(cells):
+    """A text column as floats, or None where a cell is not a number (the
+    events then fall back to row times)."""
+    try:
+        return [float(c) for c in cells]
+    except (TypeError, ValueError):
+        return None
+
+
+def _events(t, mode, state, t_state, fd, rd, duty):
+    """The discrete events of a run, [(kind, time)] in order: the end of
+    the start-up homing ("home": the first row whose duties leave the
+    homing duty, at the middle of the row step before it: a dropped row
+    there moves it by half a step) and each change
+    of firmware state ("state NAME", at the row's t_s less its t_state_s,
+    to the firmware's millisecond; the row step's middle where the log has
+    no t_state_s). The same rule reads the log's rows and the twin's, so a
+    twin that reproduces the robot finds the same events at the same
+    times. The residual compares each stretch between events from its own
+    start: those events are thresholds the firmware crosses (an encoder
+    still for still_s against the stop, a guard on theta_G), so a value a
+    hair away moves one by a whole loop or frame and, compared at fixed
+    times, everything after it by that much (docs/twin.md, Fit)."""
+    out = []
+    tol = 1.5 / 255.0
+    homing = duty > 0
+    for k in range(1, len(t)):
+        if homing and mode[k] == "stop" and mode[k - 1] == "stop":
+            was = abs(abs(fd[k - 1]) - duty) < tol or abs(abs(rd[k - 1]) - duty) < tol
+            now = abs(abs(fd[k]) - duty) < tol or abs(abs(rd[k]) - duty) < tol
+            if was and not now:
+                out.append(("home", 0.5 * (t[k - 1] + t[k])))
+                homing = False
+        elif homing and mode[k] != "stop":
+            homing = False
+        if state is not None and state[k] != state[k - 1]:
+            at = t[k] - t_state[k] if t_state is not None and 0.0 <= t_state[k] <= t[k] - t[k - 1] + 0.02 \
+                else 0.5 * (t[k - 1] + t[k])
+            out.append(("state " + str(state[k]), at))
+    return out
+
+
 # ------------------------------------------------------------ one trial
 
 
@@ -212,47 +267,103 @@ def _interp(ts, vs, t):
     return out
 
 
-SHIFTS_S = (-0.02, -0.01, 0.0, 0.01, 0.02)
-CHANNELS = ("front", "rear", "body")   # the twin's motion after homing, moved by whole row steps
+CHANNELS = ("front", "rear", "body")
+RUN_PAST_S = 0.1           # the twin runs this far past the log's last row: an event of its own up to this much later still lines up
 
 
-def residual(result, ref, shifts=SHIFTS_S):
-    """{"total", "front", "rear", "body", "shift_s"}: RMS differences in
-    deg of the twin's run against the log's rows. The rows from the log's
-    first row in walk or roll mode on are compared with the twin's motion
-    moved by the best of SHIFTS_S: the firmware takes a request that waited
-    for homing at the first telemetry frame after it (10 ms steps), so a
-    twin whose homing ends a frame earlier or later would otherwise differ
-    by the whole motion's phase, and the residual would jump between
-    neighbouring values instead of growing with the distance."""
+def _aligned(t, ref_events, sim_events):
+    """Each log time moved to the twin's: rows from the log's k-th event on
+    are compared with the twin's motion from its own k-th event (the events
+    matched in order while their kinds agree; after the last match, its
+    offset holds). Returns (times, offsets [(log time, twin - log)])."""
+    offs = []
+    for (ka, ta), (kb, tb) in zip(ref_events, sim_events):
+        if ka != kb:
+            break
+        offs.append((ta, tb - ta))
+    out, j, d = [], 0, 0.0
+    for x in t:
+        while j < len(offs) and offs[j][0] <= x + 1e-9:
+            d = offs[j][1]
+            j += 1
+        out.append(x + d)
+    return out, offs
+
+
+def residual(result, ref):
+    """{"total", "front", "rear", "body", "shift_s", "series"}: RMS
+    differences in deg of the twin's run against the log's rows, each
+    stretch between the log's events (_events: homing's end, each state
+    change) compared from the twin's matching event on. Compared at fixed
+    times instead, a value that moves the end of homing by one encoder
+    tick's wait, or a state change by one loop, moves the whole motion
+    after it, and the residual jumps (4.3 deg at 50.5 rpm between 0.17 at
+    50 and 0.56 at 51, hidden-value log, docs/twin.md): that, not the
+    physics, made the second basin. What an event's time says of the
+    values stays in the residual: a stretch that ends early in the twin
+    compares the log's rest of it with the twin's next one. shift_s is the
+    twin's offset at the log's first gait row's event (reported only)."""
     cols = result.columns
     rows = [line.split(",") for line in result.lines]
-    idx = {c: cols.index(c) for c in ("t_s", "front_deg", "rear_deg", "unwrapped_deg")}
+    idx = {c: cols.index(c) for c in ("t_s", "front_deg", "rear_deg", "unwrapped_deg", "mode", "state",
+                                      "t_state_s", "front_duty", "rear_duty")}
     ts = [float(r[idx["t_s"]]) for r in rows]
     sims = {key: [float(r[idx[c]]) for r in rows]
             for key, c in (("front", "front_deg"), ("rear", "rear_deg"), ("body", "unwrapped_deg"))}
-    k0 = ref["gait_row"]
+    sim_events = _events(ts, [r[idx["mode"]] for r in rows], [r[idx["state"]] for r in rows],
+                         _floats([r[idx["t_state_s"]] for r in rows]), [float(r[idx["front_duty"]]) for r in rows],
+                         [float(r[idx["rear_duty"]]) for r in rows], ref.get("homing_duty", 0.0))
+    t, offs = _aligned(ref["t"], ref.get("events", []), sim_events)
     channels = ref.get("channels", CHANNELS)
-    best = None
-    for shift in shifts:
-        t = ref["t"][:k0] + [x + shift for x in ref["t"][k0:]]
-        out, sq_all, series = {"front": 0.0, "rear": 0.0, "body": 0.0}, 0.0, []
-        for key in channels:
-            sim = _interp(ts, sims[key], t)
-            if key == "body":
-                d = [(a - b + 180.0) % 360.0 - 180.0 for a, b in zip(sim, ref[key])]
-            else:
-                d = [a - b for a, b in zip(sim, ref[key])]
-            sq = sum(x * x for x in d)
-            sq_all += sq
-            series += d
-            out[key] = math.sqrt(sq / len(d))
-        out["total"] = math.sqrt(sq_all / (len(channels) * len(t)))
-        out["shift_s"] = shift
-        out["series"] = series
-        if best is None or out["total"] < best["total"]:
-            best = out
-    return best
+    out, sq_all, series = {"front": 0.0, "rear": 0.0, "body": 0.0}, 0.0, []
+    for key in channels:
+        sim = _interp(ts, sims[key], t)
+        if key == "body":
+            d = [(a - b + 180.0) % 360.0 - 180.0 for a, b in zip(sim, ref[key])]
+        else:
+            d = [a - b for a, b in zip(sim, ref[key])]
+        sq = sum(x * x for x in d)
+        sq_all += sq
+        series += d
+        out[key] = math.sqrt(sq / len(d))
+    out["total"] = math.sqrt(sq_all / (len(channels) * len(t)))
+    k0 = ref["gait_row"]
+    t_gait = ref["t"][k0] if k0 < len(ref["t"]) else None
+    out["shift_s"] = next((dt for te, dt in reversed(offs) if t_gait is not None and te <= t_gait + 1e-9), 0.0)
+    out["series"] = series
+    out["matched"] = len(offs)
+    return out
+
+
+HOME_PAST_S = 0.3          # the homing-only run goes this far past the log's homing end
+TAKE_S = 0.002             # a request sent at t is taken (the firmware's state change) at t + 2 ms: its frame at
+                           # the link's baud rate and the next loop pass (measured on the twin: sent 0.893 s, S1 0.895 s)
+
+
+def _schedule(spec_text, spec_name, member, ref, timestep_s):
+    """The mode requests for this trial's twin. A first request that
+    waited for homing is sent at the twin's own homing end (a run of the
+    homing alone, which no request changes: the firmware refuses walk and
+    roll until homed) plus the log's wait after the robot's. Sent early
+    instead, the replay hands it over at its next link poll after homing
+    (100 ms steps), and a value that ends homing one encoder tick sooner
+    starts the gait 100 ms sooner: the residual's jumps and the second
+    basin (docs/twin.md, Fit)."""
+    from . import ensemble
+    wait = ref.get("wait")
+    if not wait:
+        return ref["schedule"]
+    pre, _ = ensemble.run_twin(spec_text, spec_name, member, [], wait["home_s"] + HOME_PAST_S, timestep_s, {})
+    cols = pre.columns
+    rows = [line.split(",") for line in pre.lines]
+    at = {c: cols.index(c) for c in ("t_s", "mode", "front_duty", "rear_duty")}
+    ts = [float(r[at["t_s"]]) for r in rows]
+    ev = _events(ts, [r[at["mode"]] for r in rows], None, None, [float(r[at["front_duty"]]) for r in rows],
+                 [float(r[at["rear_duty"]]) for r in rows], ref.get("homing_duty", 0.0))
+    home = next((te for kind, te in ev if kind == "home"), None)
+    if home is None:       # not homed by then: sent at the log's time, it waits for the twin's homing
+        home = wait["home_s"]
+    return [(round(home + wait["after_s"] - TAKE_S, 6), wait["mode"])] + list(ref["schedule"][1:])
 
 
 def trial_task(spec_text, spec_name, values, plan):
@@ -264,11 +375,11 @@ def trial_task(spec_text, spec_name, values, plan):
               "init_pitch_deg": 0.0, "step": None}
     ref = plan["ref"]
     with ensemble._LOCK:
-        result, _ = ensemble.run_twin(spec_text, spec_name, member, ref["schedule"], ref["end_s"] + 0.02,
+        schedule = _schedule(spec_text, spec_name, member, ref, plan["timestep_s"])
+        result, _ = ensemble.run_twin(spec_text, spec_name, member, schedule, ref["end_s"] + RUN_PAST_S,
                                       plan["timestep_s"], {})
-        shift = plan.get("series_shift_s")
-        r = residual(result, ref, SHIFTS_S if shift is None else (shift,))
-    if shift is None:
+        r = residual(result, ref)
+    if not plan.get("series"):
         del r["series"]     # only the Jacobian's runs need it; a search trial's result stays small
     faults = [line.split(",")[result.columns.index("fault")] for line in result.lines]
     r["fault"] = next((f for f in faults if f != "none"), None)
@@ -418,7 +529,7 @@ def polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep
             budget //= len(starts) - k0     # the starts share what is left
         stop_at = len(done) + budget
         plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "fixed": fixed or {},
-                "series_shift_s": start["residual"]["shift_s"]}
+                "series": True}
         cache = {}
 
         def values_at(x):
@@ -512,8 +623,7 @@ def jacobian_points(best_values, dims, steps):
 def series_calls(spec_text, spec_path, ref, points, best, seed, timestep_s, fixed=None):
     """The best and the Jacobian's points, each returning its residual
     series at the best's phase shift (so the series are comparable)."""
-    plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "series_shift_s": best["residual"]["shift_s"],
-            "fixed": fixed or {}}
+    plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "series": True, "fixed": fixed or {}}
     return [(spec_text, spec_path, vals, plan) for vals in [best["values"]] + [v for _, _, v in points]]
 
 
