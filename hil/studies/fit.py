@@ -340,7 +340,7 @@ TAKE_S = 0.002             # a request sent at t is taken (the firmware's state 
                            # the link's baud rate and the next loop pass (measured on the twin: sent 0.893 s, S1 0.895 s)
 
 
-def _schedule(spec_text, spec_name, member, ref, timestep_s):
+def _schedule(spec_text, spec_name, member, ref, timestep_s, offset_s=0.0):
     """The mode requests for this trial's twin. A first request that
     waited for homing is sent at the twin's own homing end (a run of the
     homing alone, which no request changes: the firmware refuses walk and
@@ -363,7 +363,7 @@ def _schedule(spec_text, spec_name, member, ref, timestep_s):
     home = next((te for kind, te in ev if kind == "home"), None)
     if home is None:       # not homed by then: sent at the log's time, it waits for the twin's homing
         home = wait["home_s"]
-    return [(round(home + wait["after_s"] - TAKE_S, 6), wait["mode"])] + list(ref["schedule"][1:])
+    return [(round(home + wait["after_s"] - TAKE_S + offset_s, 6), wait["mode"])] + list(ref["schedule"][1:])
 
 
 def trial_task(spec_text, spec_name, values, plan):
@@ -375,7 +375,7 @@ def trial_task(spec_text, spec_name, values, plan):
               "init_pitch_deg": 0.0, "step": None}
     ref = plan["ref"]
     with ensemble._LOCK:
-        schedule = _schedule(spec_text, spec_name, member, ref, plan["timestep_s"])
+        schedule = _schedule(spec_text, spec_name, member, ref, plan["timestep_s"], plan.get("take_offset_s", 0.0))
         result, _ = ensemble.run_twin(spec_text, spec_name, member, schedule, ref["end_s"] + RUN_PAST_S,
                                       plan["timestep_s"], {})
         r = residual(result, ref)
@@ -589,10 +589,18 @@ def polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep
 
 
 def noise_floor(spec_text, spec_path, ref, values, seed, n_seeds, runner, timestep_s, fixed=None):
-    """The best values' residuals over n_seeds other IMU noise seeds."""
+    """The best values' residuals over n_seeds other IMU noise seeds, and,
+    where the first request waited for homing, with it taken a row step
+    earlier and later: the host sends it on a telemetry frame, so when in
+    that step it arrives is not the robot's to say (on the legs'
+    deterministic stage this is the only spread there is)."""
     calls = [(spec_text, spec_path, values, {"ref": ref, "noise_seed": seed + 1000 + k, "timestep_s": timestep_s,
                                              "fixed": fixed or {}})
              for k in range(n_seeds)]
+    if ref.get("wait"):
+        calls += [(spec_text, spec_path, values, {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s,
+                                                  "fixed": fixed or {}, "take_offset_s": dt})
+                  for dt in (-ref["step_s"], ref["step_s"])]
     return [r["residual"] for r in runner.map(calls)]
 
 
@@ -906,7 +914,7 @@ def add_arguments(f):
 
 STAGE1_SHARE = 0.6         # of the trials: every value on the legs' deterministic part (short, cheap runs)
 DET_POLISH_SHARE = 0.5     # there the residual has no noise: half the stage's trials to least-squares descents
-DET_STARTS = 1             # ... from the best (3 starts did no better on the hidden-value log: docs/twin.md)
+DET_STARTS = 3             # ... from the best distinct trials (the basins TPE and CMA-ES found)
 
 
 def _upto(ref, t_end, channels=CHANNELS):
