@@ -141,10 +141,8 @@ def test_the_fitted_twin_predicts_a_held_out_run(fitted):
         preds.append(_s_per_rev(corner, tmp, 9))
     assert min(preds) <= truth <= max(preds), (truth, preds)
     mid = sorted(preds)[len(preds) // 2]
-    # Issue 25 asks for 5 %; the fit does not reach it on every cycle table
-    # the bench writes (1.12 s against the robot's 1.06 s, 5.7 %, with this
-    # round's): held here at 10 %, the gap stated in docs/twin.md.
-    assert abs(mid - truth) / truth <= 0.10, (truth, preds)
+    # issue 25: within 5 %
+    assert abs(mid - truth) / truth <= 0.05, (truth, preds)
 
 
 def _bad(tmp_path, text, *extra):
