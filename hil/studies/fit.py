@@ -5,10 +5,13 @@ estimated parameters fitted to a user's robot from its monitor log.
 
 The twin is driven as the robot was: from power-up, with the log's mode
 requests at the times the log shows them (its req_mode column, else the
-mode column), the firmware's native build in the loop. A trial's residual
-is the RMS difference, over the log's rows, between the log's leg angles
-and body angle (the firmware's own estimate, in both) and the twin's at the
-same t_s (interpolated between the twin's rows; the body angle's
+mode column; one that waited for homing at the twin's own homing end plus
+the log's wait), the firmware's native build in the loop. A trial's
+residual is the RMS difference, over the log's rows, between the log's leg
+angles and body angle (the firmware's own estimate, in both) and the
+twin's, each stretch between the log's events (homing's end, each state
+change) from the twin's matching event on (interpolated between the
+twin's rows; the body angle's
 difference wrapped to +-180 deg, so a log's wrapped angle needs no
 unwrapping across its gaps). Rows that are missing (dropped frames, a
 monitor's reconnect) are simply not compared; a device restart starts a
@@ -157,8 +160,9 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
                      f"{med * 1000:.0f} ms row step), the longest {max(gaps):.2f} s: those times are not compared")
     notes.append(f"mode requests (from its {req_col} column): "
                  + " ".join(f"{m}@{tm:g}" for tm, m in schedule)
-                 + (f" (the first was taken as homing ended, at {t_all[homed_k]:.2f} s in the log, so it is sent "
-                    f"at {MODE_AT_S:g} s and waits for the twin's homing)" if waited else ""))
+                 + (f" (the first was taken as homing ended, at {t_all[homed_k]:.2f} s in the log: the twin "
+                    f"gets it at its own homing's end plus the log's wait after the robot's, and waits for the "
+                    f"twin's homing)" if waited else ""))
     if log.dropped:
         notes.append(log.dropped_note().lstrip("; "))
     with open(path, "rb") as fh:
@@ -1122,7 +1126,10 @@ def report_text(args, model, st, res, first):
     lines.append(f"residual, RMS over the rows: spec's values {parts(base['residual'])}")
     lines.append(f"                             fitted (trial {best['number']}) {parts(best['residual'])}")
     fl = [r["total"] for r in floor]
-    lines.append(f"noise floor: the fitted values over {len(fl)} other IMU noise seeds give {min(fl):.2f}-{max(fl):.2f} "
+    n_take = 2 if ref.get("wait") else 0
+    lines.append(f"noise floor: the fitted values over {len(fl) - n_take} other IMU noise seeds"
+                 + (" and with the waited request a row step either way" if n_take else "")
+                 + f" give {min(fl):.2f}-{max(fl):.2f} "
                  f"deg; a mean square residual within their spread of the best's (residual {threshold:.2f} deg) is as "
                  f"consistent with the log as the best: {n_good} of {len(done)} trials are")
     lines.append(f"intervals, each the widest of: the Gauss-Newton curvature at the best (finite-difference Jacobian "
