@@ -39,7 +39,7 @@ def _require_cxx():
 
 
 def _key(variant: str, srcs) -> str:
-    """Content key of one test program: compiler, flags, the bytes of its
+    """Content key of a build step: compiler, flags, the bytes of its
     sources and of every header they can include (never their location)."""
     from w2r.hil.build import _compiler_stamp
     h = hashlib.sha256()
@@ -50,19 +50,59 @@ def _key(variant: str, srcs) -> str:
     return h.hexdigest()[:20]
 
 
+def _compile(variant: str, src: Path, obj: Path):
+    cmd = [CXX, *BASE, *VARIANTS[variant], f"-I{CORE}", f"-I{GEN}", f"-I{TESTS}", "-c", str(src), "-o", str(obj)]
+    return cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def core_objects(variant: str) -> list:
+    """The core library and the tables compiled once per variant for all
+    seven test programs (each used to compile all of them again: 14 builds
+    of 16 sources, most of this file's time on a cold cache). Under a lock,
+    so pytest-xdist's workers wait for one compile instead of racing it;
+    each object is keyed by its own bytes and every header."""
+    import fcntl
+    srcs = sorted(CORE.glob("*.cpp")) + [GEN / "w2r_tables.cpp"]
+    folder = BUILD / variant / "objects"
+    folder.mkdir(parents=True, exist_ok=True)
+    objs = [folder / f"{src.stem}-{_key(variant, [src])}.o" for src in srcs]
+    with open(folder / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        jobs = []
+        for src, obj in zip(srcs, objs):
+            if not obj.is_file():
+                tmp = obj.with_name(f".tmp-{os.getpid()}-{obj.name}")
+                jobs.append((obj, tmp, *_compile(variant, src, tmp)))
+        failed = []
+        for obj, tmp, cmd, proc in jobs:
+            out = proc.communicate()[0]
+            if proc.returncode == 0:
+                os.replace(tmp, obj)
+            else:
+                failed.append(f"compile failed: {' '.join(cmd)}\n{out}")
+        assert not failed, "\n".join(failed)
+    return objs
+
+
 def build(module: str, variant: str) -> Path:
     """The test program, from the shared content-keyed cache when its inputs
     are unchanged (the sanitizer builds are most of this file's time)."""
     _require_cxx()
-    srcs = [TESTS / f"test_{module}.cpp"] + sorted(CORE.glob("*.cpp")) + [GEN / "w2r_tables.cpp"]
+    test_src = TESTS / f"test_{module}.cpp"
+    srcs = [test_src] + sorted(CORE.glob("*.cpp")) + [GEN / "w2r_tables.cpp"]
     out = BUILD / variant / _key(variant, srcs) / f"test_{module}"
     if out.is_file():
         return out
+    objs = core_objects(variant)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".tmp-{os.getpid()}-{out.name}"
-    cmd = [CXX, *BASE, *VARIANTS[variant], f"-I{CORE}", f"-I{GEN}", f"-I{TESTS}", *map(str, srcs), "-o", str(tmp)]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    assert r.returncode == 0, f"compile failed: {' '.join(cmd)}\n{r.stderr}"
+    cmd, proc = _compile(variant, test_src, tmp.with_suffix(".o"))
+    stderr = proc.communicate()[0]
+    assert proc.returncode == 0, f"compile failed: {' '.join(cmd)}\n{stderr}"
+    link = [CXX, *BASE, *VARIANTS[variant], str(tmp.with_suffix(".o")), *map(str, objs), "-o", str(tmp)]
+    r = subprocess.run(link, capture_output=True, text=True)
+    os.unlink(tmp.with_suffix(".o"))
+    assert r.returncode == 0, f"link failed: {' '.join(link)}\n{r.stderr}"
     os.replace(tmp, out)
     return out
 
