@@ -61,7 +61,7 @@ from .runner import StudyError
 # constants, gearbox friction and armature, CoM position, contact friction).
 DEFAULT_KEYS = ("plant.stall_torque_nm", "plant.no_load_rpm", "plant.friction_nm", "plant.rotor_inertia_kgm2",
                 "geometry.com_mm.y", "geometry.com_mm.z", "twin.floor_friction")
-DEFAULT_TRIALS = 120
+DEFAULT_TRIALS = 480       # the budget that reached the truth with all seven default keys free (docs/twin.md, Fit; 240 did not)
 DEFAULT_SEEDS = 4          # extra IMU noise seeds for the noise floor
 DEFAULT_WINDOW_S = 3.0     # robot time compared: homing and two revolutions; further on, a twin a few per cent off drifts out of phase (chaotic: docs/twin.md, Fit)
 MAX_START_S = 1.0          # a segment must begin this soon after power-up (the twin starts there)
