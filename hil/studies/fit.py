@@ -184,10 +184,10 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
     # end plus the log's wait after the robot's (trial_task), not at a fixed
     # time, nor at the replay's next link poll (100 ms steps)
     home_s = next((te for kind, te in events if kind == "home"), None)
-    gait_s = next((te for kind, te in events if kind.startswith("state ") and te >= (home_s or 0.0)), None)
+    taken_s = next((te for kind, te in events if kind.startswith("state ") and te >= (home_s or 0.0)), None)
     wait = None
-    if waited and home_s is not None and gait_s is not None and gait_s > home_s:
-        wait = {"home_s": home_s, "after_s": gait_s - home_s, "mode": schedule[0][1]}
+    if waited and home_s is not None and taken_s is not None and taken_s > home_s:
+        wait = {"home_s": home_s, "after_s": taken_s - home_s, "mode": schedule[0][1]}
     return {"gait_row": gait_row, "first_change_s": first_change, "events": events, "homing_duty": duty,
             "wait": wait, "step_s": med, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
             "body": [log.cols["body_deg"][k] for k in keep], "schedule": schedule, "end_s": ts[-1],
