@@ -5,7 +5,8 @@
 # extends: w2r-design tune rewrites values where they are written, so this
 # file is what `w2r-design tune examples/robust-roll.yaml --robust 24 ...`
 # starts from. The robust tune from here (200 trials, 24 members, quantile
-# 0.75) found nothing better by more than 1.3 %.
+# 0.75) found nothing better by more than 1.3 % on its 24 members; its best
+# (robust-roll-tuned.yaml) rolls on in fewer of 64 (docs/twin.md).
 #
 # walk2roll default robot: the prototype and controller of the paper
 # ("walk2roll", ../shared/reference/walk2roll-paper.tex). Units are physical

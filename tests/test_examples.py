@@ -15,7 +15,7 @@ SPECS = sorted(f for f in os.listdir(EX) if f.endswith(".yaml"))
 
 def test_the_readme_lists_every_example():
     readme = open(os.path.join(EX, "README.md"), encoding="utf-8").read()
-    assert SPECS == ["heavy.yaml", "robust-roll.yaml", "untethered.yaml", "walking.yaml"]
+    assert SPECS == ["heavy.yaml", "robust-roll-tuned.yaml", "robust-roll.yaml", "untethered.yaml", "walking.yaml"]
     for name in SPECS + ["../gait.yaml"]:
         assert f"[`{name}`]({name})" in readme, name
     for name in SPECS:
