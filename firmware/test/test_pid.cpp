@@ -717,6 +717,81 @@ static void derivative_step_cap() {
     CHECK(seen == 1000 && resolved > 5);
 }
 
+// The orders a user can call a Pid in, not only configure-then-update: the
+// gait engine updates every leg each tick, the link's parameter set
+// configures a running (primed) or a just-reset (unprimed) leg, a fault
+// resets it, and a Pid can be updated before its first configure. Every
+// order of up to five calls of configure (two gain sets, the second with
+// another derivative window and band), reset and a burst of updates, from a
+// fresh Pid, step for step against the reference: the outputs, the integral
+// and the parameter readback (the gains, window, band and output limit the
+// link reads back) agree after every call.
+static bool readback_matches(const Pid& pid, const RefPid& ref, uint8_t window, int16_t last_out) {
+    return pid.kp_q12() == ref.kp_q12() && pid.ki_q20() == ref.ki_q20() && pid.kd_q12() == ref.kd_q12() &&
+           pid.output_limit() == ref.output_limit() && pid.deadband_counts() == ref.deadband() &&
+           pid.integral_q20() == ref.integral_q20() && pid.d_window() == window && pid.last_output() == last_out;
+}
+
+static void any_call_order_matches_reference() {
+    cfg::LegCfg leg[2] = {cfg::LEGS[0], cfg::LEGS[0]};
+    // another window the spec allows (1..PID_D_WINDOW_MAX, the longest kept)
+    leg[1].d_window_ticks = (uint8_t)(cfg::LEGS[0].d_window_ticks > 1 ? cfg::LEGS[0].d_window_ticks - 1 : 2);
+    CHECK(leg[1].d_window_ticks >= 1 && leg[1].d_window_ticks <= cfg::PID_D_WINDOW_MAX);
+    cfg::PidCfg gains[2] = {cfg::PIDS[0], cfg::PIDS[0]};
+    gains[1].kp *= 1.5f;
+    gains[1].ki *= 2.0f;
+    gains[1].kd *= 0.5f;
+    gains[1].deadband_deg = 1.0f;
+    gains[1].output_limit *= 0.5f;
+    const int32_t span = cfg::LEGS[0].max_counts - cfg::LEGS[0].min_counts;
+    long orders = 0, calls = 0, nonzero = 0;
+    for (int len = 0; len <= 5; ++len) {
+        int n = 1;
+        for (int k = 0; k < len; ++k) n *= 4;
+        for (int code = 0; code < n; ++code) {
+            Pid pid;
+            RefPid ref;
+            uint8_t window = 1;  // before any configure: a one-tick window
+            int16_t last = 0;
+            bool ok = readback_matches(pid, ref, window, last);
+            int c = code;
+            for (int k = 0; k < len && ok; ++k, c /= 4) {
+                int op = c % 4;
+                if (op < 2) {
+                    pid.configure(gains[op], leg[op]);
+                    ref.configure(gains[op], leg[op]);
+                    window = leg[op].d_window_ticks;
+                } else if (op == 2) {
+                    pid.reset();
+                    ref.reset();
+                    last = 0;
+                } else {
+                    // a leg moving toward a target in its range, a few ticks
+                    for (int t = 0; t < 4 && ok; ++t) {
+                        int32_t target = cfg::LEGS[0].min_counts + span * (code % 7 + 1) / 9;
+                        int32_t meas = cfg::LEGS[0].min_counts + span * (k + 2) / 9 + 3 * t;
+                        // the gait engine's clamp to the configured range, as above
+                        last = pid.update(ref.clamp_target(target), meas);
+                        ok = last == ref.update(target, meas);
+                        nonzero += last != 0;
+                    }
+                }
+                ok = ok && readback_matches(pid, ref, window, last);
+                ++calls;
+            }
+            ++orders;
+            if (!ok) {
+                CHECK(ok);
+                fprintf(stderr, "  call order %d of length %d (0/1 configure, 2 reset, 3 update; first call lowest)\n",
+                        code, len);
+                return;
+            }
+        }
+    }
+    printf("  %ld call orders (%ld calls) match the reference, %ld nonzero outputs\n", orders, calls, nonzero);
+    CHECK(orders == 1365 && nonzero > 1000);
+}
+
 int main() {
     // 22 deg, the open stop, the closed stop (in the spec's counts: they
     // depend on its encoder decoding)
@@ -735,6 +810,7 @@ int main() {
     deadband();
     deadband_step_response();
     matches_reference();
+    any_call_order_matches_reference();
     rounding_sweep();
     return test_report("pid");
 }
