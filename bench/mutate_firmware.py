@@ -61,6 +61,31 @@ EQUIV_COMPILERS = [
     ("avr-g++ -Os", ["avr-g++", "-mmcu=avrxmega3", "-std=gnu++11", "-Os", "-w"]),
 ]
 
+# The second check, for a survivor whose objects differ: clang's optimised
+# LLVM IR, which canonicalises what the two back ends lay out differently
+# (instcombine turns `v < lo ? lo : v` and `v <= lo ? lo : v` alike into
+# llvm.smax, a clamp's equal-value branch disappears). Clang 19 (Debian
+# bookworm's clang-19): clang 14 keeps such a pair as two different
+# icmp/select forms. Each mutant is compiled for the host (32-bit int) and
+# for avrxmega3 (16-bit int: a difference only the board's int width shows
+# stays one); at -O2 and at -O3, and the IR of either level decides, each on
+# its own: identical IR for every source and both targets at that level.
+CLANG = os.environ.get("W2R_MUT_CLANG", "clang++-19")
+AVR_INCLUDE = "/usr/lib/avr/include"   # avr-libc's <stdint.h>, <math.h> for the avr target
+IR_TARGETS = [("x86_64", []), ("avr", ["--target=avr", "-mmcu=avrxmega3", "-isystem", AVR_INCLUDE])]
+IR_LEVELS = ["-O2", "-O3"]
+
+# The third, for a survivor inside a pure helper of the file (a function at
+# namespace scope of scalar arguments: clamp32, cap_for, clamp16, native):
+# the helper alone, original and mutant, behind an extern "C" wrapper, each
+# compiled by clang at -O2 for both targets, and bench/ir_smt.py proves with
+# z3 that over every argument value the mutant returns what the original
+# does wherever the original is defined (or finds the arguments where they
+# differ, or declines: a call out of the helper, a loop). z3-solver is the
+# bench extra's.
+_SCALAR = r"(?:u?int(?:8|16|32|64)_t|int|unsigned|bool|float|double)"
+_HELPER = re.compile(r"^(?:inline |static |__attribute__\(\([^)]*\)\) )*(%s) (\w+)\(([^)]*)\)\s*\{" % _SCALAR)
+
 # (pattern, replacement): one token each; the lookarounds keep << >> -> ++ etc. whole
 SWAPS = [
     (r"(?<![<>=!])<(?![<=])", "<="), (r"<=", "<"), (r"(?<![<>=\-])>(?![>=])", ">="), (r">=", ">"),
@@ -150,6 +175,111 @@ def optimised_objects(src: Path, dirs, out_dir: Path) -> dict:
     return got
 
 
+# what names a thing, not what it computes: the module's and file's name,
+# comments, metadata (debug, TBAA, loop hints) and the references to it
+_IR_DROP = re.compile(r"^(;|source_filename|!|target )")
+_IR_MD = re.compile(r",? *![\w.]+ !\d+|, *!\d+")
+
+
+def normalised_ir(text: str) -> str:
+    """LLVM IR text without its names of files, comments and metadata."""
+    keep = [_IR_MD.sub("", line).rstrip() for line in text.split("\n") if not _IR_DROP.match(line)]
+    return "\n".join(line for line in keep if line)
+
+
+def clang_ir(src: Path, dirs, out_dir: Path) -> dict:
+    """{(level, target): normalised IR} of src as clang (CLANG) optimises it,
+    {} where clang is not installed, None for a build that fails."""
+    if shutil.which(CLANG) is None:
+        return {}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    got = {}
+    for level in IR_LEVELS:
+        for target, flags in IR_TARGETS:
+            out = out_dir / f"{src.name}.{target}{level}.ll"
+            r = run([CLANG, *flags, "-std=c++11", level, "-w", "-S", "-emit-llvm", *[f"-I{d}" for d in dirs],
+                     "-c", str(src), "-o", str(out)], out_dir)
+            got[(level, target)] = normalised_ir(out.read_text()) if r.returncode == 0 else None
+    return got
+
+
+def same_ir(base: dict, mutant: dict) -> list:
+    """The optimisation levels at which every (source, target) IR of the
+    mutant equals the original's ([] when none, or clang is missing)."""
+    levels = []
+    for level in IR_LEVELS:
+        pairs = [(base[u].get(k), mutant[u].get(k)) for u in base for k in base[u] if k[0] == level]
+        if pairs and all(a is not None and a == b for a, b in pairs):
+            levels.append(level)
+    return levels
+
+
+def helper_at(text: str, no: int):
+    """(name, return type, [(type, name)], first line, last line) of the
+    pure helper whose body holds line `no` (1-based), or None."""
+    lines = text.split("\n")
+    for i, line in enumerate(lines):
+        m = _HELPER.match(line)
+        if not m:
+            continue
+        params = [p.strip() for p in m.group(3).split(",") if p.strip()]
+        typed = [re.fullmatch(r"(?:const )?(%s) (\w+)" % _SCALAR, p) for p in params]
+        if not all(typed):
+            continue
+        end = i
+        if line.count("{") != line.count("}"):
+            end = next((j for j in range(i + 1, len(lines)) if lines[j] == "}"), None)
+            if end is None:
+                continue
+        if i + 1 <= no <= end + 1:
+            return m.group(2), m.group(1), [t.groups() for t in typed], i + 1, end + 1
+    return None
+
+
+def helper_unit(text: str, helper) -> str:
+    """The file up to the end of `helper`, its open blocks closed, and an
+    extern "C" w2r_probe calling it (the namespaces' names qualify it)."""
+    name, ret, params, _, last = helper
+    head = "\n".join(text.split("\n")[:last])
+    stack = []
+    for m in re.finditer(r"namespace(?:\s+(\w+))?\s*\{|\{|\}", re.sub(r"//[^\n]*", "", head)):
+        if m.group(0) == "}":
+            stack.pop()
+        else:
+            stack.append(m.group(1) if m.group(0).startswith("namespace") else None)
+    qual = "::".join(n for n in stack if n)
+    args = ", ".join(f"{t} {n}" for t, n in params)
+    call = ", ".join(n for _, n in params)
+    return (f"{head}\n" + "}\n" * len(stack)
+            + f'extern "C" {ret} w2r_probe({args}) {{ return {qual + "::" if qual else ""}{name}({call}); }}\n')
+
+
+def prove_helper(original: str, mutated: str, no: int, dirs, out_dir: Path):
+    """("proven" | "differs" | "declined", detail) for a mutant of line `no`
+    by bench/ir_smt.py on its helper, on every target of IR_TARGETS."""
+    import ir_smt
+    helper = helper_at(original, no)
+    if helper is None or helper_at(mutated, no) is None:
+        return "declined", "not inside a pure helper"
+    if shutil.which(CLANG) is None:
+        return "declined", f"{CLANG} not found"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for target, flags in IR_TARGETS:
+        irs = []
+        for tag, text in (("a", original), ("b", mutated)):
+            src, ll = out_dir / f"probe_{tag}.cpp", out_dir / f"probe_{tag}.{target}.ll"
+            src.write_text(helper_unit(text, helper_at(text, no)))
+            r = run([CLANG, *flags, "-std=c++11", "-O2", "-w", "-S", "-emit-llvm", *[f"-I{d}" for d in dirs],
+                     str(src), "-o", str(ll)], out_dir)
+            if r.returncode != 0:
+                return "declined", f"the probe does not build for {target}"
+            irs.append(ll.read_text())
+        verdict, detail = ir_smt.prove(irs[0], irs[1], "w2r_probe")
+        if verdict != "proven":
+            return verdict, f"{target}: {detail}"
+    return "proven", f"{helper[0]}(), z3 over every argument, {' and '.join(t for t, _ in IR_TARGETS)}"
+
+
 class Builder:
     """Objects of the unchanged sources, compiled once; a mutant recompiles
     the sources that include the mutated file and links each test program."""
@@ -179,6 +309,9 @@ class Builder:
     def optimised(self, src: Path, out_dir: Path) -> dict:
         return optimised_objects(src, self.dirs, out_dir)
 
+    def ir(self, src: Path, out_dir: Path) -> dict:
+        return clang_ir(src, self.dirs, out_dir)
+
     def link(self, program: str, objs: dict, out: Path):
         test = TESTS / f"test_{program}.cpp"
         srcs = [test] + self.cpp
@@ -197,7 +330,20 @@ def covering_programs(name: str):
     return sorted(out, key=lambda p: p == "controller")
 
 
-def score_file(name: str, survivors_out) -> tuple:
+def previous_survivors(path: str, name: str) -> set:
+    """{(line before, line after), stripped} of the SURVIVED / EQUIVALENT
+    entries for `name` in a survivors file this tool wrote (--rerun): by
+    text, not line number, so an edit elsewhere in the file keeps them."""
+    got, lines = set(), Path(path).read_text().split("\n")
+    for i, line in enumerate(lines):
+        m = re.match(r"(SURVIVED|EQUIVALENT) (\S+):(\d+)", line)
+        if (m and m.group(2) == name and i + 2 < len(lines) and lines[i + 1].startswith("    - ")
+                and lines[i + 2].startswith("    + ")):
+            got.add((lines[i + 1][len("    - "):].strip(), lines[i + 2][len("    + "):].strip()))
+    return got
+
+
+def score_file(name: str, survivors_out, only=None) -> tuple:
     programs = covering_programs(name)
     assert programs, f"no firmware test includes {name}"
     t0 = time.monotonic()
@@ -216,7 +362,13 @@ def score_file(name: str, survivors_out) -> tuple:
         base_code = {u: b.optimised(u, work / "opt-base") for u in users}
         assert base_code and all(None not in c.values() for c in base_code.values()), name
         compilers = sorted({c for code in base_code.values() for c in code})
+        base_ir = {u: b.ir(u, work / "ir-base") for u in users}
+        assert all(None not in c.values() for c in base_ir.values()), f"{CLANG} does not build {name}"
+        if any(base_ir.values()):
+            compilers.append(f"or {CLANG} IR, or z3")
         for i, (no, new, old) in enumerate(mutants(original)):
+            if only is not None and (old.strip(), new.strip()) not in only:
+                continue
             mutated = "\n".join(lines[:no - 1] + [new] + lines[no:])
             target.write_text(mutated)
             mdir = work / f"m{i}"
@@ -250,6 +402,9 @@ def score_file(name: str, survivors_out) -> tuple:
                 if dead:
                     break
             same = ok and not dead and all(b.optimised(u, mdir / "opt") == base_code[u] for u in users)
+            ir_levels = [] if same or not ok or dead else same_ir(base_ir, {u: b.ir(u, mdir / "ir") for u in users})
+            smt = ("declined", "") if same or ir_levels or not ok or dead else \
+                prove_helper(original, mutated, no, b.dirs, mdir / "smt")
             target.write_text(original)
             shutil.rmtree(mdir, ignore_errors=True)
             if not ok:
@@ -258,11 +413,21 @@ def score_file(name: str, survivors_out) -> tuple:
                 killed += 1
             elif same:
                 equivalent += 1
-                print(f"EQUIVALENT {name}:{no} (object code identical: {', '.join(compilers)})\n"
+                print(f"EQUIVALENT {name}:{no} (object code identical: {', '.join(c for c in compilers if 'IR' not in c)})\n"
+                      f"    - {old.strip()}\n    + {new.strip()}", file=survivors_out, flush=True)
+            elif ir_levels:
+                equivalent += 1
+                print(f"EQUIVALENT {name}:{no} ({CLANG} IR identical at {' and '.join(ir_levels)}, "
+                      f"{' and '.join(t for t, _ in IR_TARGETS)})\n"
+                      f"    - {old.strip()}\n    + {new.strip()}", file=survivors_out, flush=True)
+            elif smt[0] == "proven":
+                equivalent += 1
+                print(f"EQUIVALENT {name}:{no} (proven: {smt[1]})\n"
                       f"    - {old.strip()}\n    + {new.strip()}", file=survivors_out, flush=True)
             else:
                 survived += 1
-                print(f"SURVIVED {name}:{no}\n    - {old.strip()}\n    + {new.strip()}", file=survivors_out,
+                why = f" (z3: differs at {smt[1]})" if smt[0] == "differs" else ""
+                print(f"SURVIVED {name}:{no}{why}\n    - {old.strip()}\n    + {new.strip()}", file=survivors_out,
                       flush=True)
     return killed, survived, equivalent, incompetent, time.monotonic() - t0, programs, compilers
 
@@ -271,17 +436,21 @@ def main(argv=None, survivors_out=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", default=",".join(FILES))
     ap.add_argument("--survivors")
+    ap.add_argument("--rerun", metavar="FILE",
+                    help="only the mutants a previous run's --survivors FILE lists (survived or equivalent)")
     ap.add_argument("--table-rows", action="store_true", help="rows only (bench_mutation.py prints the header)")
     args = ap.parse_args(argv)
     if shutil.which(CXX) is None:
         print(f"mutate_firmware: {CXX} not found", file=sys.stderr)
         return 2
+    # read before --survivors (it may name the same file) is opened for writing
+    rerun = {name: previous_survivors(args.rerun, name) for name in args.only.split(",")} if args.rerun else {}
     out = open(args.survivors, "w") if args.survivors else (survivors_out or sys.stderr)
     if not args.table_rows:
         print("| file | mutants | killed | survived | equivalent | incompetent | score | wall s |")
         print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for name in args.only.split(","):
-        k, s, e, o, wall, programs, compilers = score_file(name, out)
+        k, s, e, o, wall, programs, compilers = score_file(name, out, rerun.get(name))
         # equivalent mutants are no test's to kill: out of the score, shown apart
         score = 100.0 * k / (k + s) if k + s else 0.0
         print(f"| firmware/.../{name} ({', '.join('test_' + p for p in programs)}) | {k + s + e + o} | {k} | {s} | "

@@ -1,0 +1,403 @@
+"""Equivalence of two straight-line or branching (loop-free) LLVM IR
+functions of scalar arguments, proven with z3 over every argument value.
+
+bench/mutate_firmware.py uses it for a mutant inside a pure helper
+(clamp32, cap_for, ...): clang compiles the helper, original and mutant,
+behind an extern "C" wrapper, and `prove(ir_a, ir_b)` either proves that for
+every input on which the original is defined (no poison returned, no
+division by zero or INT_MIN / -1 on the path taken) the mutant is defined
+too and returns the same value, or gives a counterexample, or declines
+(an instruction or call it does not model, a loop, a solver time-out).
+Only declining or a counterexample leave the mutant a survivor.
+
+The semantics are LLVM's for the instructions modelled: two's complement
+bit vectors, nsw / nuw / exact results poison when violated, select
+poison only through the operand it picks, IEEE binary32/64 with
+round-to-nearest-even, fptosi poison outside the integer's range.
+"""
+from __future__ import annotations
+
+import re
+
+try:
+    import z3
+except ImportError:  # the bench extra; without it nothing is proven this way
+    z3 = None
+
+_TYPE = r"(i\d+|float|double|half)"
+_DEFINE = re.compile(r"^define [^@]*?(i\d+|float|double|void) @(\w+)\((.*)\{$")
+_ASSIGN = re.compile(r"^\s*(%[\w.]+) = (.*)$")
+_LABEL = re.compile(r"^([\w.]+):")
+
+
+class Unsupported(Exception):
+    """The IR uses something prove() does not model: nothing is proven."""
+
+
+def _functions(ir: str) -> dict:
+    """{name: (return type, [(arg type, arg name)], [body lines])}"""
+    out, cur = {}, None
+    for line in ir.split("\n"):
+        m = _DEFINE.match(line)
+        if m:
+            args, depth, tail = [], 1, m.group(3)
+            for end, ch in enumerate(tail):  # the argument list ends at its own ")"
+                depth += {"(": 1, ")": -1}.get(ch, 0)
+                if depth == 0:
+                    break
+            for a in filter(None, (x.strip() for x in _split_top(tail[:end]))):
+                toks = a.split()
+                args.append((toks[0], toks[-1]))
+            cur = (m.group(1), args, [])
+            out[m.group(2)] = cur
+        elif cur is not None:
+            if line.startswith("}"):
+                cur = None
+            else:
+                cur[2].append(line.split(";")[0].rstrip())
+    return out
+
+
+def _split_top(s: str):
+    """Split s at commas outside brackets."""
+    depth, start = 0, 0
+    for i, ch in enumerate(s):
+        if ch in "([{<":
+            depth += 1
+        elif ch in ")]}>":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            yield s[start:i]
+            start = i + 1
+    yield s[start:]
+
+
+def _sort(t: str):
+    if t.startswith("i"):
+        return z3.BitVecSort(int(t[1:]))
+    return {"float": z3.Float32(), "double": z3.Float64(), "half": z3.Float16()}[t]
+
+
+_RNE = None
+
+
+class _Fn:
+    """One function's values as z3 terms over shared argument variables."""
+
+    def __init__(self, fn, args):
+        self.ret_type, params, body = fn
+        self.val, self.poison = {}, {}
+        for (t, name), v in zip(params, args):
+            self.val[name], self.poison[name] = v, z3.BoolVal(False)
+        self.ub = z3.BoolVal(False)
+        # blocks: label -> [instruction lines]; the entry block is unnamed
+        # clang numbers the arguments %0..%n-1 and then the entry block %n
+        self.blocks, order, label = {}, [], str(len(params))
+        for line in body:
+            if not line.strip():
+                continue
+            m = _LABEL.match(line)
+            if m:
+                label = m.group(1)
+                continue
+            if label not in self.blocks:
+                self.blocks[label] = []
+                order.append(label)
+            self.blocks[label].append(line.strip())
+        self.order = order
+        self.reach = {order[0]: z3.BoolVal(True)}
+        self.edges = {}   # (from, to) -> condition
+        self.rets = []    # (reach condition, value, poison)
+        for lab in order:
+            if lab not in self.reach:
+                raise Unsupported(f"block {lab} reached before its predecessors (a loop?)")
+            for ins in self.blocks[lab]:
+                self._step(lab, ins)
+
+    # ---- operands
+    def _op(self, t: str, tok: str):
+        tok = tok.strip()
+        if tok.startswith("%"):
+            if tok not in self.val:
+                raise Unsupported(f"{tok} used before it is defined (a loop?)")
+            return self.val[tok], self.poison[tok]
+        if tok in ("true", "false"):
+            return z3.BoolVal(tok == "true"), z3.BoolVal(False)
+        if tok == "poison":
+            return (z3.BitVecVal(0, int(t[1:])) if t.startswith("i") else z3.FPVal(0, _sort(t))), z3.BoolVal(True)
+        if t.startswith("i") and re.fullmatch(r"-?\d+", tok):
+            if t == "i1":
+                return z3.BoolVal(tok != "0"), z3.BoolVal(False)
+            return z3.BitVecVal(int(tok), int(t[1:])), z3.BoolVal(False)
+        if t in ("float", "double") and re.fullmatch(r"0x[0-9A-Fa-f]+", tok):
+            # LLVM writes float constants as the double's bits
+            bits = int(tok, 16)
+            d = z3.fpBVToFP(z3.BitVecVal(bits, 64), z3.Float64())
+            return (z3.simplify(z3.fpFPToFP(z3.RNE(), d, z3.Float32())) if t == "float" else d), z3.BoolVal(False)
+        if t in ("float", "double") and re.fullmatch(r"-?\d+(\.\d+)?(e[+-]?\d+)?", tok):
+            return z3.FPVal(float(tok), _sort(t)), z3.BoolVal(False)
+        raise Unsupported(f"operand {tok} of type {t}")
+
+    def _set(self, name, v, p):
+        self.val[name], self.poison[name] = v, p
+
+    def _ub(self, lab, cond):
+        self.ub = z3.Or(self.ub, z3.And(self.reach[lab], cond))
+
+    def _step(self, lab, ins):
+        if ins.startswith("ret "):
+            t, *rest = ins[4:].split(None, 1)
+            v, p = self._op(t, rest[0])
+            self.rets.append((self.reach[lab], v, p))
+            return
+        if ins.startswith("br "):
+            parts = [x.strip() for x in ins[3:].split(",")]
+            if len(parts) == 1:
+                self._edge(lab, parts[0].split()[-1][1:], z3.BoolVal(True))
+            else:
+                c, pc = self._op("i1", parts[0].split()[1])
+                self._ub(lab, pc)  # a branch on poison is undefined behaviour
+                self._edge(lab, parts[1].split()[-1][1:], c)
+                self._edge(lab, parts[2].split()[-1][1:], z3.Not(c))
+            return
+        m = _ASSIGN.match(ins)
+        if not m:
+            raise Unsupported(ins)
+        name, rhs = m.group(1), m.group(2)
+        rhs = re.sub(r"^tail call |^call ", "call ", rhs)
+        op, rest = rhs.split(None, 1)
+        flags = set()
+        while True:
+            f, _, tail = rest.partition(" ")
+            if f in ("nsw", "nuw", "exact", "disjoint", "nnan", "ninf", "nsz", "arcp", "contract", "afn",
+                     "reassoc", "fast", "samesign", "nneg"):
+                flags.add(f)
+                rest = tail
+            else:
+                break
+        if flags & {"nnan", "ninf", "nsz", "arcp", "contract", "afn", "reassoc", "fast", "samesign", "disjoint"}:
+            raise Unsupported(f"flags {flags}")
+        if op in ("add", "sub", "mul", "sdiv", "udiv", "srem", "urem", "shl", "lshr", "ashr", "and", "or", "xor"):
+            t, a, b = self._typed2(rest)
+            (x, px), (y, py) = self._op(t, a), self._op(t, b)
+            if t == "i1":
+                raise Unsupported("i1 arithmetic")
+            w = int(t[1:])
+            p = z3.Or(px, py)
+            if op == "add":
+                r = x + y
+                if "nsw" in flags:
+                    p = z3.Or(p, z3.Not(z3.BVAddNoOverflow(x, y, True)), z3.Not(z3.BVAddNoUnderflow(x, y)))
+                if "nuw" in flags:
+                    p = z3.Or(p, z3.Not(z3.BVAddNoOverflow(x, y, False)))
+            elif op == "sub":
+                r = x - y
+                if "nsw" in flags:
+                    p = z3.Or(p, z3.Not(z3.BVSubNoOverflow(x, y)), z3.Not(z3.BVSubNoUnderflow(x, y, True)))
+                if "nuw" in flags:
+                    p = z3.Or(p, z3.Not(z3.BVSubNoUnderflow(x, y, False)))
+            elif op == "mul":
+                r = x * y
+                if "nsw" in flags:
+                    p = z3.Or(p, z3.Not(z3.BVMulNoOverflow(x, y, True)), z3.Not(z3.BVMulNoUnderflow(x, y)))
+                if "nuw" in flags:
+                    p = z3.Or(p, z3.Not(z3.BVMulNoOverflow(x, y, False)))
+            elif op in ("sdiv", "srem"):
+                self._ub(lab, z3.Or(py, y == 0, z3.And(x == z3.BitVecVal(1 << (w - 1), w), y == -1)))
+                r = x / y if op == "sdiv" else z3.SRem(x, y)
+                if "exact" in flags:
+                    p = z3.Or(p, z3.SRem(x, y) != 0)
+            elif op in ("udiv", "urem"):
+                self._ub(lab, z3.Or(py, y == 0))
+                r = z3.UDiv(x, y) if op == "udiv" else z3.URem(x, y)
+                if "exact" in flags:
+                    p = z3.Or(p, z3.URem(x, y) != 0)
+            elif op in ("shl", "lshr", "ashr"):
+                p = z3.Or(p, z3.UGE(y, w))
+                r = x << y if op == "shl" else z3.LShR(x, y) if op == "lshr" else x >> y
+                if "exact" in flags:
+                    p = z3.Or(p, (z3.LShR(x, y) << y if op == "lshr" else (x >> y) << y) != x)
+                if "nsw" in flags:
+                    p = z3.Or(p, (r >> y) != x)
+                if "nuw" in flags:
+                    p = z3.Or(p, z3.LShR(r, y) != x)
+            else:
+                r = x & y if op == "and" else x | y if op == "or" else x ^ y
+            self._set(name, r, p)
+        elif op == "icmp":
+            pred, rest2 = rest.split(None, 1)
+            t, a, b = self._typed2(rest2)
+            (x, px), (y, py) = self._op(t, a), self._op(t, b)
+            if t == "i1":
+                raise Unsupported("i1 compare")
+            r = {"eq": x == y, "ne": x != y, "slt": x < y, "sle": x <= y, "sgt": x > y, "sge": x >= y,
+                 "ult": z3.ULT(x, y), "ule": z3.ULE(x, y), "ugt": z3.UGT(x, y), "uge": z3.UGE(x, y)}[pred]
+            self._set(name, r, z3.Or(px, py))
+        elif op == "fcmp":
+            pred, rest2 = rest.split(None, 1)
+            t, a, b = self._typed2(rest2)
+            (x, px), (y, py) = self._op(t, a), self._op(t, b)
+            uno = z3.Or(z3.fpIsNaN(x), z3.fpIsNaN(y))
+            base = {"oeq": z3.fpEQ(x, y), "ogt": z3.fpGT(x, y), "oge": z3.fpGEQ(x, y), "olt": z3.fpLT(x, y),
+                    "ole": z3.fpLEQ(x, y), "one": z3.And(z3.Not(z3.fpEQ(x, y)), z3.Not(uno)), "ord": z3.Not(uno)}
+            if pred in base:
+                r = z3.And(z3.Not(uno), base[pred])
+            elif pred == "uno":
+                r = uno
+            elif pred in ("ueq", "ugt", "uge", "ult", "ule", "une"):
+                r = z3.Or(uno, base["o" + pred[1:]] if pred != "une" else z3.Not(z3.fpEQ(x, y)))
+            elif pred in ("true", "false"):
+                r = z3.BoolVal(pred == "true")
+            else:
+                raise Unsupported(pred)
+            self._set(name, r, z3.Or(px, py))
+        elif op == "select":
+            parts = [x.strip() for x in _split_top(rest)]
+            c, pc = self._op("i1", parts[0].split()[1])
+            t1, a = parts[1].split(None, 1)
+            t2, b = parts[2].split(None, 1)
+            (x, px), (y, py) = self._op(t1, a), self._op(t2, b)
+            self._set(name, z3.If(c, x, y), z3.Or(pc, z3.If(c, px, py)))
+        elif op in ("sext", "zext", "trunc", "fptosi", "fptoui", "sitofp", "uitofp", "fpext", "fptrunc", "bitcast"):
+            m2 = re.match(r"(\S+) (\S+) to (\S+)$", rest)
+            if not m2:
+                raise Unsupported(ins)
+            ft, tok, tt = m2.groups()
+            x, px = self._op(ft, tok)
+            if "nneg" in flags:
+                px = z3.Or(px, x < 0)
+            r, p = self._cast(op, ft, tt, x, px)
+            self._set(name, r, p)
+        elif op == "freeze":
+            t, tok = rest.split(None, 1)
+            x, px = self._op(t, tok)
+            # a frozen poison is some fixed value: an unknown one
+            fresh = z3.FreshConst(_sort(t)) if t != "i1" else z3.FreshBool()
+            self._set(name, z3.If(px, fresh, x), z3.BoolVal(False))
+        elif op == "phi":
+            t, rest2 = rest.split(None, 1)
+            inc = re.findall(r"\[\s*([^,\]]+),\s*%([\w.]+)\s*\]", rest2)
+            v = p = None
+            for tok, pred in inc:
+                c = self.edges.get((pred, lab))
+                if c is None:
+                    raise Unsupported(f"phi from {pred} before it branches here (a loop?)")
+                x, px = self._op(t, tok)
+                v = x if v is None else z3.If(c, x, v)
+                p = px if p is None else z3.If(c, px, p)
+            self._set(name, v, p)
+        elif op == "call":
+            m2 = re.match(r"(?:(?:\w+|addrspace\(\d+\)) )*(i\d+|float|double) (?:addrspace\(\d+\) )?@llvm\.(smin|smax|umin|umax|abs)\.i\d+\((.*)\)",
+                          rest)
+            if not m2:
+                raise Unsupported(f"call {rest}")
+            t, fn, args = m2.groups()
+            ops = [a.strip().split(None, 1) for a in _split_top(args)]
+            (x, px) = self._op(ops[0][0].split()[0], ops[0][1].split()[-1])
+            if fn == "abs":
+                r, p = z3.If(x < 0, -x, x), px
+                poison_min = ops[1][1].split()[-1] == "true"
+                if poison_min:
+                    p = z3.Or(p, x == z3.BitVecVal(1 << (int(t[1:]) - 1), int(t[1:])))
+            else:
+                (y, py) = self._op(ops[1][0].split()[0], ops[1][1].split()[-1])
+                r = {"smin": z3.If(x < y, x, y), "smax": z3.If(x > y, x, y),
+                     "umin": z3.If(z3.ULT(x, y), x, y), "umax": z3.If(z3.UGT(x, y), x, y)}[fn]
+                p = z3.Or(px, py)
+            self._set(name, r, p)
+        else:
+            raise Unsupported(op)
+
+    def _typed2(self, rest):
+        t, rest = rest.split(None, 1)
+        a, b = [x.strip() for x in _split_top(rest)]
+        return t, a, b
+
+    def _cast(self, op, ft, tt, x, px):
+        if op in ("sext", "zext", "trunc"):
+            if ft == "i1":
+                w = int(tt[1:])
+                one = z3.BitVecVal(1, w) if op == "zext" else z3.BitVecVal(-1, w)
+                return z3.If(x, one, z3.BitVecVal(0, w)), px
+            fw, tw = int(ft[1:]), int(tt[1:])
+            if tt == "i1":
+                return z3.Extract(0, 0, x) == 1, px
+            if op == "sext":
+                return z3.SignExt(tw - fw, x), px
+            if op == "zext":
+                return z3.ZeroExt(tw - fw, x), px
+            return z3.Extract(tw - 1, 0, x), px
+        if op in ("fptosi", "fptoui"):
+            w = int(tt[1:])
+            signed = op == "fptosi"
+            r = z3.fpToSBV(z3.RTZ(), x, z3.BitVecSort(w)) if signed else z3.fpToUBV(z3.RTZ(), x, z3.BitVecSort(w))
+            t = z3.fpRoundToIntegral(z3.RTZ(), x)
+            lo = -(2 ** (w - 1)) if signed else 0
+            hi = 2 ** (w - 1) - 1 if signed else 2 ** w - 1
+            srt = x.sort()
+            out = z3.Or(z3.fpIsNaN(x), z3.fpIsInf(x), z3.fpLT(t, z3.FPVal(lo, srt)), z3.fpGT(t, z3.FPVal(hi, srt)))
+            return r, z3.Or(px, out)
+        if op in ("sitofp", "uitofp"):
+            srt = _sort(tt)
+            return (z3.fpSignedToFP(z3.RNE(), x, srt) if op == "sitofp" else z3.fpUnsignedToFP(z3.RNE(), x, srt)), px
+        if op in ("fpext", "fptrunc"):
+            return z3.fpFPToFP(z3.RNE(), x, _sort(tt)), px
+        if op == "bitcast":
+            if ft.startswith("i") and tt in ("float", "double"):
+                return z3.fpBVToFP(x, _sort(tt)), px
+            if tt.startswith("i") and ft in ("float", "double"):
+                # NaN's bits are not unique in z3: pin them to the canonical one
+                return z3.fpToIEEEBV(x), px
+        raise Unsupported(f"{op} {ft} to {tt}")
+
+    def _edge(self, frm, to, cond):
+        c = z3.And(self.reach[frm], cond)
+        self.edges[(frm, to)] = c
+        self.reach[to] = z3.Or(self.reach[to], c) if to in self.reach else c
+        if to in self.order and self.order.index(to) <= self.order.index(frm):
+            raise Unsupported("a loop")
+
+    def result(self):
+        if not self.rets:
+            raise Unsupported("no return")
+        v = p = None
+        for c, x, px in self.rets:
+            v = x if v is None else z3.If(c, x, v)
+            p = px if p is None else z3.If(c, px, p)
+        return v, p, self.ub
+
+
+def prove(ir_a: str, ir_b: str, name: str, timeout_ms: int = 60000):
+    """("proven", None), ("differs", counterexample text) or ("declined",
+    reason): is function `name` of ir_b equivalent to ir_a's (see the module
+    docstring)?"""
+    if z3 is None:
+        return "declined", "z3 is not installed (the bench extra)"
+    try:
+        fa, fb = _functions(ir_a).get(name), _functions(ir_b).get(name)
+        if fa is None or fb is None:
+            return "declined", f"no function {name}"
+        if fa[0] != fb[0] or [t for t, _ in fa[1]] != [t for t, _ in fb[1]] or fa[0] == "void":
+            return "declined", "the signatures differ"
+        args = [z3.Const(f"arg{i}", _sort(t)) if t != "i1" else z3.Bool(f"arg{i}") for i, (t, _) in enumerate(fa[1])]
+        va, pa, ua = _Fn(fa, args).result()
+        vb, pb, ub = _Fn(fb, args).result()
+    except (Unsupported, KeyError, ValueError, IndexError) as e:
+        return "declined", str(e) or type(e).__name__
+    s = z3.Solver()
+    s.set("timeout", timeout_ms)
+    if z3.is_fp(va):  # the same bits, any NaN for a NaN
+        same = z3.Or(z3.And(z3.fpIsNaN(va), z3.fpIsNaN(vb)), z3.fpToIEEEBV(va) == z3.fpToIEEEBV(vb))
+    else:
+        same = vb == va
+    s.add(z3.Not(ua), z3.Not(pa), z3.Or(ub, pb, z3.Not(same)))
+    r = s.check()
+    if r == z3.unsat:
+        return "proven", None
+    if r == z3.sat:
+        m = s.model()
+        def show(x):
+            v = m.eval(x, model_completion=True)
+            return str(v.as_signed_long()) if z3.is_bv_value(v) else str(v)
+        return "differs", ", ".join(f"{x} = {show(x)}" for x in args)
+    return "declined", f"solver: {s.reason_unknown()}"
