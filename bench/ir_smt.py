@@ -24,10 +24,14 @@ try:
 except ImportError:  # the bench extra; without it nothing is proven this way
     z3 = None
 
-_TYPE = r"(i\d+|float|double|half)"
 _DEFINE = re.compile(r"^define [^@]*?(i\d+|float|double|void) @(\w+)\((.*)\{$")
 _ASSIGN = re.compile(r"^\s*(%[\w.]+) = (.*)$")
 _LABEL = re.compile(r"^([\w.]+):")
+# a call of an integer min / max / abs intrinsic (the only calls modelled)
+_INTRINSIC = re.compile(r"(?:(?:\w+|addrspace\(\d+\)) )*(i\d+|float|double) (?:addrspace\(\d+\) )?"
+                        r"@llvm\.(smin|smax|umin|umax|abs|fabs|copysign|floor|ceil|trunc|round|rint)\.(?:i\d+|f32|f64)\((.*)\)")
+# the float ones: IEEE operations on one operand, each a z3 rounding of it
+_FLOAT_UNARY = {"floor": "RTN", "ceil": "RTP", "trunc": "RTZ", "round": "RNA", "rint": "RNE"}
 
 
 class Unsupported(Exception):
@@ -78,7 +82,6 @@ def _sort(t: str):
     return {"float": z3.Float32(), "double": z3.Float64(), "half": z3.Float16()}[t]
 
 
-_RNE = None
 
 
 class _Fn:
@@ -224,6 +227,15 @@ class _Fn:
             else:
                 r = x & y if op == "and" else x | y if op == "or" else x ^ y
             self._set(name, r, p)
+        elif op in ("fadd", "fsub", "fmul", "fdiv"):
+            t, a, b = self._typed2(rest)
+            (x, px), (y, py) = self._op(t, a), self._op(t, b)
+            r = {"fadd": z3.fpAdd, "fsub": z3.fpSub, "fmul": z3.fpMul, "fdiv": z3.fpDiv}[op](z3.RNE(), x, y)
+            self._set(name, r, z3.Or(px, py))
+        elif op == "fneg":
+            t, tok = rest.split(None, 1)
+            x, px = self._op(t, tok)
+            self._set(name, z3.fpNeg(x), px)
         elif op == "icmp":
             pred, rest2 = rest.split(None, 1)
             t, a, b = self._typed2(rest2)
@@ -287,14 +299,22 @@ class _Fn:
                 p = px if p is None else z3.If(c, px, p)
             self._set(name, v, p)
         elif op == "call":
-            m2 = re.match(r"(?:(?:\w+|addrspace\(\d+\)) )*(i\d+|float|double) (?:addrspace\(\d+\) )?@llvm\.(smin|smax|umin|umax|abs)\.i\d+\((.*)\)",
-                          rest)
+            m2 = _INTRINSIC.match(rest)
             if not m2:
                 raise Unsupported(f"call {rest}")
             t, fn, args = m2.groups()
             ops = [a.strip().split(None, 1) for a in _split_top(args)]
             (x, px) = self._op(ops[0][0].split()[0], ops[0][1].split()[-1])
-            if fn == "abs":
+            if fn == "fabs":
+                r, p = z3.fpAbs(x), px
+            elif fn == "copysign":
+                (y, py) = self._op(ops[1][0].split()[0], ops[1][1].split()[-1])
+                # a NaN's sign bit is not pinned in z3: an unknown result then
+                signed = z3.If(z3.fpIsNegative(y), z3.fpNeg(z3.fpAbs(x)), z3.fpAbs(x))
+                r, p = z3.If(z3.fpIsNaN(y), z3.FreshConst(x.sort()), signed), z3.Or(px, py)
+            elif fn in _FLOAT_UNARY:
+                r, p = z3.fpRoundToIntegral(getattr(z3, _FLOAT_UNARY[fn])(), x), px
+            elif fn == "abs":
                 r, p = z3.If(x < 0, -x, x), px
                 poison_min = ops[1][1].split()[-1] == "true"
                 if poison_min:

@@ -254,9 +254,39 @@ def helper_unit(text: str, helper) -> str:
             + f'extern "C" {ret} w2r_probe({args}) {{ return {qual + "::" if qual else ""}{name}({call}); }}\n')
 
 
-def prove_helper(original: str, mutated: str, no: int, dirs, out_dir: Path):
+def _probe_ir(src: Path, flags, dirs, link, out_dir: Path):
+    """clang -O2's IR of a probe unit, or None if it does not build. A call
+    out of it into another source (round_to_i32 in w2r_estimator.cpp) is
+    inlined: those sources' IR linked in (llvm-link), everything but
+    w2r_probe internalised and optimised again (opt -O2), so the proof sees
+    the called code, not an unknown function."""
+    ll = src.with_suffix(".ll")
+    cmd = [CLANG, *flags, "-std=c++11", "-O2", "-w", "-emit-llvm", *[f"-I{d}" for d in dirs]]
+    if run([*cmd, "-S", str(src), "-o", str(ll)], out_dir).returncode != 0:
+        return None
+    text = ll.read_text()
+    if not link or not re.search(r"call [^\n]*@(?!llvm\.)", text):
+        return text
+    suffix = CLANG[len("clang++"):]   # "-19": the same LLVM's llvm-link and opt
+    bcs = [src.with_suffix(".bc")]
+    if run([*cmd, "-c", str(src), "-o", str(bcs[0])], out_dir).returncode != 0:
+        return None
+    for other in link:
+        bc = out_dir / f"{other.name}.{src.stem}.bc"
+        if run([*cmd, "-c", str(other), "-o", str(bc)], out_dir).returncode == 0:
+            bcs.append(bc)
+    linked = out_dir / f"{src.stem}.linked.bc"
+    if run([f"llvm-link{suffix}", *map(str, bcs), "-o", str(linked)], out_dir).returncode != 0:
+        return None
+    r = run([f"opt{suffix}", "--internalize-public-api-list=w2r_probe", "--passes=internalize,default<O2>",
+             str(linked), "-S", "-o", str(ll)], out_dir)
+    return ll.read_text() if r.returncode == 0 else None
+
+
+def prove_helper(original: str, mutated: str, no: int, dirs, out_dir: Path, link=()):
     """("proven" | "differs" | "declined", detail) for a mutant of line `no`
-    by bench/ir_smt.py on its helper, on every target of IR_TARGETS."""
+    by bench/ir_smt.py on its helper, on every target of IR_TARGETS; `link`:
+    the other sources whose functions the helper may call."""
     import ir_smt
     helper = helper_at(original, no)
     if helper is None or helper_at(mutated, no) is None:
@@ -267,13 +297,12 @@ def prove_helper(original: str, mutated: str, no: int, dirs, out_dir: Path):
     for target, flags in IR_TARGETS:
         irs = []
         for tag, text in (("a", original), ("b", mutated)):
-            src, ll = out_dir / f"probe_{tag}.cpp", out_dir / f"probe_{tag}.{target}.ll"
+            src = out_dir / f"probe_{tag}_{target}.cpp"
             src.write_text(helper_unit(text, helper_at(text, no)))
-            r = run([CLANG, *flags, "-std=c++11", "-O2", "-w", "-S", "-emit-llvm", *[f"-I{d}" for d in dirs],
-                     str(src), "-o", str(ll)], out_dir)
-            if r.returncode != 0:
+            ir = _probe_ir(src, flags, dirs, link, out_dir)
+            if ir is None:
                 return "declined", f"the probe does not build for {target}"
-            irs.append(ll.read_text())
+            irs.append(ir)
         verdict, detail = ir_smt.prove(irs[0], irs[1], "w2r_probe")
         if verdict != "proven":
             return verdict, f"{target}: {detail}"
@@ -404,7 +433,7 @@ def score_file(name: str, survivors_out, only=None) -> tuple:
             same = ok and not dead and all(b.optimised(u, mdir / "opt") == base_code[u] for u in users)
             ir_levels = [] if same or not ok or dead else same_ir(base_ir, {u: b.ir(u, mdir / "ir") for u in users})
             smt = ("declined", "") if same or ir_levels or not ok or dead else \
-                prove_helper(original, mutated, no, b.dirs, mdir / "smt")
+                prove_helper(original, mutated, no, b.dirs, mdir / "smt", [c for c in b.cpp if c.name != name])
             target.write_text(original)
             shutil.rmtree(mdir, ignore_errors=True)
             if not ok:
@@ -413,7 +442,8 @@ def score_file(name: str, survivors_out, only=None) -> tuple:
                 killed += 1
             elif same:
                 equivalent += 1
-                print(f"EQUIVALENT {name}:{no} (object code identical: {', '.join(c for c in compilers if 'IR' not in c)})\n"
+                objs = ", ".join(c for c in compilers if "IR" not in c)
+                print(f"EQUIVALENT {name}:{no} (object code identical: {objs})\n"
                       f"    - {old.strip()}\n    + {new.strip()}", file=survivors_out, flush=True)
             elif ir_levels:
                 equivalent += 1
@@ -432,6 +462,28 @@ def score_file(name: str, survivors_out, only=None) -> tuple:
     return killed, survived, equivalent, incompetent, time.monotonic() - t0, programs, compilers
 
 
+def self_check(work: Path):
+    """The provers on a known pair before a run: clamp32's `v >= hi` (at
+    v == hi both give hi) is equivalent by clang's IR and by z3, `hi + 1`
+    by neither. Raises if either check says otherwise (then no figure of
+    this run would mean anything)."""
+    src = ("#include <stdint.h>\nnamespace w2r {\nnamespace {\n"
+           "int32_t clamp32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }\n"
+           "}\nint32_t use(int32_t v, int32_t c) { return clamp32(v, -c, c); }\n}\n")
+    variants = {"same": src.replace("v > hi ? hi", "v >= hi ? hi"), "real": src.replace("? hi :", "? hi + 1 :")}
+    got = {}
+    for tag, text in [("base", src), *variants.items()]:
+        (work / tag).mkdir(parents=True, exist_ok=True)
+        (work / tag / "clamp.cpp").write_text(text)
+        got[tag] = {"u": clang_ir(work / tag / "clamp.cpp", [], work / tag)}
+    for tag, want in (("same", True), ("real", False)):
+        ir_ok = bool(same_ir(got["base"], got[tag]))
+        smt = prove_helper(src, variants[tag], 4, [], work / tag / "smt")[0] == "proven"
+        if got["base"]["u"] and (ir_ok, smt) != (want, want):
+            raise SystemExit(f"mutate_firmware: the equivalence checks fail their self-check on clamp32 "
+                             f"({tag}: IR {ir_ok}, z3 {smt}); nothing run")
+
+
 def main(argv=None, survivors_out=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", default=",".join(FILES))
@@ -443,6 +495,8 @@ def main(argv=None, survivors_out=None) -> int:
     if shutil.which(CXX) is None:
         print(f"mutate_firmware: {CXX} not found", file=sys.stderr)
         return 2
+    with tempfile.TemporaryDirectory(prefix="w2r-fwmut-check-") as tmp:
+        self_check(Path(tmp))
     # read before --survivors (it may name the same file) is opened for writing
     rerun = {name: previous_survivors(args.rerun, name) for name in args.only.split(",")} if args.rerun else {}
     out = open(args.survivors, "w") if args.survivors else (survivors_out or sys.stderr)
@@ -453,7 +507,8 @@ def main(argv=None, survivors_out=None) -> int:
         k, s, e, o, wall, programs, compilers = score_file(name, out, rerun.get(name))
         # equivalent mutants are no test's to kill: out of the score, shown apart
         score = 100.0 * k / (k + s) if k + s else 0.0
-        print(f"| firmware/.../{name} ({', '.join('test_' + p for p in programs)}) | {k + s + e + o} | {k} | {s} | "
+        what = ", ".join("test_" + p for p in programs) + (f"; only {args.rerun}'s survivors" if args.rerun else "")
+        print(f"| firmware/.../{name} ({what}) | {k + s + e + o} | {k} | {s} | "
               f"{e} ({', '.join(compilers)}) | {o} | {score:.1f} % | {wall:.0f} |", flush=True)
     return 0
 

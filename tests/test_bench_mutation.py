@@ -78,3 +78,76 @@ def test_a_mutant_is_equivalent_only_if_its_object_code_is_the_originals(tmp_pat
     assert code("v <= lo ? lo : v") == original        # at v == lo both give lo
     changed = code("v > lo ? lo : v")
     assert all(changed[c] != original[c] for c in original)
+
+
+# clang-19 -O2's IR of extern "C" int32_t w2r_probe(int32_t v, int32_t lo,
+# int32_t hi) { return v < lo ? lo : v > hi ? hi : v; } (clamp32's body)
+_CLAMP = """define dso_local noundef i32 @w2r_probe(i32 noundef %0, i32 noundef %1, i32 noundef %2) local_unnamed_addr #0 {
+  %4 = icmp slt i32 %0, %1
+  %5 = tail call i32 @llvm.smin.i32(i32 %0, i32 %2)
+  %6 = select i1 %4, i32 %1, i32 %5
+  ret i32 %6
+}
+"""
+
+
+def _clamp32(v, lo, hi):
+    return lo if v < lo else hi if v > hi else v
+
+
+def test_z3_proves_an_equivalent_clamp_and_refutes_a_real_change():
+    """bench/ir_smt.py, mutate_firmware's proof for a mutant inside a pure
+    helper: the same clamp with its test and select turned round (other IR,
+    same function) is proven; `<=` at the lower bound differs where lo > hi,
+    `hi + 1` wherever v > hi, and the counterexample z3 gives does tell them
+    apart; a mutant undefined (nsw overflow) where the original is defined
+    is not equivalent, even when the wrapped values agree; a loop or a call
+    is declined, not proven."""
+    import ir_smt
+    turned = _CLAMP.replace("icmp slt i32 %0, %1", "icmp sge i32 %0, %1").replace(
+        "select i1 %4, i32 %1, i32 %5", "select i1 %4, i32 %5, i32 %1")
+    assert turned != _CLAMP
+    assert ir_smt.prove(_CLAMP, turned, "w2r_probe") == ("proven", None)
+    # v <= lo ? lo : ... (clang: icmp sgt, the select turned round)
+    at_lo = turned.replace("icmp sge i32 %0, %1", "icmp sgt i32 %0, %1")
+    plus_one = _CLAMP.replace("%5 = tail call i32 @llvm.smin.i32(i32 %0, i32 %2)",
+                              "%h = add nsw i32 %2, 1\n  %g = icmp sgt i32 %0, %2\n  %5 = select i1 %g, i32 %h, i32 %0")
+    mutants = {"at_lo": (at_lo, lambda v, lo, hi: lo if v <= lo else hi if v > hi else v),
+               "plus_one": (plus_one, lambda v, lo, hi: lo if v < lo else hi + 1 if v > hi else v)}
+    for name, (ir, c_semantics) in mutants.items():
+        verdict, where = ir_smt.prove(_CLAMP, ir, "w2r_probe")
+        assert verdict == "differs", (name, verdict, where)
+        args = dict(kv.split(" = ") for kv in where.split(", "))
+        v, lo, hi = (int(args[f"arg{i}"]) for i in range(3))
+        assert _clamp32(v, lo, hi) != c_semantics(v, lo, hi), (name, where)
+    # x + 1 - 1 with nsw: the same wrapped value, but poison at INT32_MAX
+    ident = "define i32 @w2r_probe(i32 %0) {\n  ret i32 %0\n}\n"
+    round_trip = "define i32 @w2r_probe(i32 %0) {\n  %2 = add nsw i32 %0, 1\n  %3 = add nsw i32 %2, -1\n  ret i32 %3\n}\n"
+    verdict, where = ir_smt.prove(ident, round_trip, "w2r_probe")
+    assert verdict == "differs" and where == "arg0 = 2147483647", where
+    assert ir_smt.prove(round_trip, ident, "w2r_probe") == ("proven", None)  # the other way round it refines
+    call = _CLAMP.replace("tail call i32 @llvm.smin.i32", "tail call i32 @some_helper")
+    assert ir_smt.prove(_CLAMP, call, "w2r_probe")[0] == "declined"
+    loop = ("define i32 @w2r_probe(i32 %0) {\n  br label %2\n2:\n  %3 = phi i32 [ %0, %1 ], [ %4, %2 ]\n"
+            "  %4 = add i32 %3, 1\n  br label %2\n}\n")
+    assert ir_smt.prove(ident, loop, "w2r_probe")[0] == "declined"
+
+
+def test_a_helper_is_found_and_wrapped_for_the_proof():
+    """mutate_firmware's pure helpers: a function at namespace scope of
+    scalar arguments holds the line, and its probe unit closes the
+    namespaces and calls it by its qualified name; a method or a helper of
+    a struct argument is no helper."""
+    import mutate_firmware
+    src = ("#include <stdint.h>\nnamespace w2r {\nnamespace {\n"
+           "int32_t clamp32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }\n"
+           "int16_t cap_for(int32_t k, int32_t term_cap) {\n    if (k <= 0) return 8191;\n    return 1;\n}\n"
+           "int32_t twice(const Gain& g) { return 2; }\n"
+           "}  // namespace\nvoid Pid::reset() {\n    i_q20_ = 0;\n}\n}  // namespace w2r\n")
+    assert mutate_firmware.helper_at(src, 4)[0] == "clamp32"
+    assert [mutate_firmware.helper_at(src, n)[0] for n in (5, 6, 7, 8)] == ["cap_for"] * 4
+    assert mutate_firmware.helper_at(src, 9) is None and mutate_firmware.helper_at(src, 12) is None
+    unit = mutate_firmware.helper_unit(src, mutate_firmware.helper_at(src, 6))
+    assert unit.endswith('}\n}\nextern "C" int16_t w2r_probe(int32_t k, int32_t term_cap) '
+                         '{ return w2r::cap_for(k, term_cap); }\n')
+    assert "twice" not in unit and "reset" not in unit
