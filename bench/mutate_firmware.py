@@ -1,6 +1,6 @@
 """Mutation score of the firmware core's safety, PID and homing code.
 
-    python bench/mutate_firmware.py [--only w2r_pid.cpp,...] [--survivors FILE]
+    python bench/mutate_firmware.py [--only w2r_pid.cpp,...] [--survivors FILE] [--rerun FILE]
 
 No maintained C++ mutation tool installs from the registries here, so this
 is a small one of our own. Each mutant changes one token of one line of
@@ -26,6 +26,20 @@ tests kill stays killed, whatever its code), and a mutant is equivalent only
 if every compiler gives the same bytes for every such source: a difference
 anywhere (even one the tests could not see) keeps it a survivor, to be
 killed or argued.
+
+Two more machine checks, each enough on its own, for a survivor whose
+objects differ: clang 19's optimised LLVM IR (names, comments and metadata
+dropped) identical to the original's for every such source, for the host
+and for avrxmega3, at -O2 or at -O3 (instcombine makes `v < lo ? lo : v`
+and `v <= lo ? lo : v` the same llvm.smax); and, for a mutant inside a pure
+helper (a function at namespace scope of scalar arguments), a z3 proof
+(bench/ir_smt.py) that the helper's mutant returns the original's value
+for every argument on which the original is defined, on both targets
+(`apt-get install clang-19`, `pip install -e .[bench]` for z3; without them
+these checks prove nothing and the object-code check stands alone). The
+provers check themselves on a clamp before each run. --rerun FILE runs only
+the mutants a previous --survivors FILE lists (matched by line text), for
+iterations; a figure for the table is a full run.
 """
 from __future__ import annotations
 
