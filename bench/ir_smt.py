@@ -51,14 +51,15 @@ def _functions(ir: str) -> dict:
                     break
             for a in filter(None, (x.strip() for x in _split_top(tail[:end]))):
                 toks = a.split()
-                args.append((toks[0], toks[-1]))
+                args.append((toks[0], toks[-1], a))
             cur = (m.group(1), args, [])
             out[m.group(2)] = cur
         elif cur is not None:
             if line.startswith("}"):
                 cur = None
             else:
-                cur[2].append(line.split(";")[0].rstrip())
+                # metadata (TBAA, loop hints) says nothing the proof uses
+                cur[2].append(re.sub(r", *![\w.]+ !\d+", "", line.split(";")[0]).rstrip())
     return out
 
 
@@ -87,12 +88,17 @@ def _sort(t: str):
 class _Fn:
     """One function's values as z3 terms over shared argument variables."""
 
-    def __init__(self, fn, args):
+    def __init__(self, fn, args, memory=None):
         self.ret_type, params, body = fn
         self.val, self.poison = {}, {}
-        for (t, name), v in zip(params, args):
+        for (t, name, _), v in zip(params, args):
             self.val[name], self.poison[name] = v, z3.BoolVal(False)
         self.ub = z3.BoolVal(False)
+        # memory: {pointer argument's index: z3 array of bytes}, one per
+        # object an argument points to (distinct objects: no aliasing), as
+        # it is at the block's end; a pointer is ("ptr", index, byte offset)
+        self.mem_end, self.mem = {}, dict(memory or {})
+        self.mem_rets = []  # (reach condition, memory) at each ret void
         # blocks: label -> [instruction lines]; the entry block is unnamed
         # clang numbers the arguments %0..%n-1 and then the entry block %n
         self.blocks, order, label = {}, [], str(len(params))
@@ -114,12 +120,26 @@ class _Fn:
         for lab in order:
             if lab not in self.reach:
                 raise Unsupported(f"block {lab} reached before its predecessors (a loop?)")
+            if lab != order[0]:
+                self.mem = self._merged_memory(lab)
             for ins in self.blocks[lab]:
                 self._step(lab, ins)
+            self.mem_end[lab] = self.mem
+
+    def _merged_memory(self, lab):
+        mem = None
+        for (frm, to), c in self.edges.items():
+            if to != lab:
+                continue
+            m = self.mem_end[frm]
+            mem = dict(m) if mem is None else {k: z3.If(c, m[k], mem[k]) for k in m}
+        return mem
 
     # ---- operands
     def _op(self, t: str, tok: str):
         tok = tok.strip()
+        if t == "ptr" and tok == "null":
+            raise Unsupported("null")
         if tok.startswith("%"):
             if tok not in self.val:
                 raise Unsupported(f"{tok} used before it is defined (a loop?)")
@@ -141,6 +161,39 @@ class _Fn:
             return z3.FPVal(float(tok), _sort(t)), z3.BoolVal(False)
         raise Unsupported(f"operand {tok} of type {t}")
 
+    def _ptr(self, tok):
+        v, _ = self._op("ptr", tok)
+        if not (isinstance(v, tuple) and v[0] == "ptr"):
+            raise Unsupported(f"pointer {tok}")
+        return v
+
+    def _bits(self, t, v):
+        if t in ("float", "double"):
+            return z3.fpToIEEEBV(v)
+        if t == "i1":
+            return z3.If(v, z3.BitVecVal(1, 8), z3.BitVecVal(0, 8))
+        if not t.startswith("i") or int(t[1:]) % 8:
+            raise Unsupported(f"memory of type {t}")
+        return v
+
+    def _store(self, lab, ptr, bits):
+        _, base, off = ptr
+        arr = self.mem[base]
+        for k in range(bits.size() // 8):
+            arr = z3.Store(arr, off + k, z3.Extract(8 * k + 7, 8 * k, bits))  # little-endian (x86, AVR)
+        self.mem[base] = z3.If(self.reach[lab], arr, self.mem[base])
+
+    def _load(self, t, ptr):
+        _, base, off = ptr
+        width = {"float": 32, "double": 64, "i1": 8}.get(t) or int(t[1:])
+        if width % 8:
+            raise Unsupported(f"load of {t}")
+        byts = [z3.Select(self.mem[base], off + k) for k in range(width // 8)]
+        bits = byts[0] if len(byts) == 1 else z3.Concat(*reversed(byts))
+        if t in ("float", "double"):
+            return z3.fpBVToFP(bits, _sort(t))
+        return z3.Extract(0, 0, bits) == 1 if t == "i1" else bits
+
     def _set(self, name, v, p):
         self.val[name], self.poison[name] = v, p
 
@@ -148,6 +201,18 @@ class _Fn:
         self.ub = z3.Or(self.ub, z3.And(self.reach[lab], cond))
 
     def _step(self, lab, ins):
+        if ins == "ret void":
+            self.mem_rets.append((self.reach[lab], dict(self.mem)))
+            return
+        if ins.startswith("store "):
+            m = re.match(r"store (?:volatile )?(\S+) ([^,]+), ptr ([^,]+)(?:, align \d+)?$", ins)
+            if not m:
+                raise Unsupported(ins)
+            t, tok, ptok = m.groups()
+            v, pv = self._op(t, tok)
+            self._ub(lab, pv)  # a poison stored: the source's undefined behaviour (signed overflow)
+            self._store(lab, self._ptr(ptok), self._bits(t, v))
+            return
         if ins.startswith("ret "):
             t, *rest = ins[4:].split(None, 1)
             v, p = self._op(t, rest[0])
@@ -178,7 +243,7 @@ class _Fn:
                 rest = tail
             else:
                 break
-        if flags & {"nnan", "ninf", "nsz", "arcp", "contract", "afn", "reassoc", "fast", "samesign", "disjoint"}:
+        if flags & {"nnan", "ninf", "nsz", "arcp", "contract", "afn", "reassoc", "fast", "samesign"}:
             raise Unsupported(f"flags {flags}")
         if op in ("add", "sub", "mul", "sdiv", "udiv", "srem", "urem", "shl", "lshr", "ashr", "and", "or", "xor"):
             t, a, b = self._typed2(rest)
@@ -226,6 +291,8 @@ class _Fn:
                     p = z3.Or(p, z3.LShR(r, y) != x)
             else:
                 r = x & y if op == "and" else x | y if op == "or" else x ^ y
+                if "disjoint" in flags:
+                    p = z3.Or(p, (x & y) != 0)
             self._set(name, r, p)
         elif op in ("fadd", "fsub", "fmul", "fdiv"):
             t, a, b = self._typed2(rest)
@@ -263,13 +330,41 @@ class _Fn:
             else:
                 raise Unsupported(pred)
             self._set(name, r, z3.Or(px, py))
+        elif op == "load":
+            m2 = re.match(r"(\S+), ptr ([^,]+)(?:, align \d+)?$", rest)
+            if not m2:
+                raise Unsupported(ins)
+            self._set(name, self._load(m2.group(1), self._ptr(m2.group(2))), z3.BoolVal(False))
+        elif op == "getelementptr":
+            for f in ("inbounds", "nuw", "nusw"):
+                rest = rest[len(f) + 1:] if rest.startswith(f + " ") else rest
+            parts = [x.strip() for x in _split_top(rest)]
+            elem, (pt, ptok), idx = parts[0], parts[1].split(None, 1), [x.split(None, 1) for x in parts[2:]]
+            if pt != "ptr":
+                raise Unsupported(ins)
+            kind, base, off = self._ptr(ptok)
+            sizes = []
+            m2 = re.fullmatch(r"i(\d+)", elem)
+            m3 = re.fullmatch(r"\[(\d+) x i(\d+)\]", elem)
+            if m2 and len(idx) == 1 and int(m2.group(1)) % 8 == 0:
+                sizes = [int(m2.group(1)) // 8]
+            elif m3 and len(idx) == 2 and int(m3.group(2)) % 8 == 0:
+                sizes = [int(m3.group(1)) * int(m3.group(2)) // 8, int(m3.group(2)) // 8]
+            else:
+                raise Unsupported(f"getelementptr {elem}")
+            for (it, itok), size in zip(idx, sizes):
+                x, px = self._op(it, itok)
+                self._ub(lab, px)
+                x = z3.SignExt(64 - x.size(), x) if x.size() < 64 else x
+                off = off + x * size
+            self._set(name, (kind, base, off), z3.BoolVal(False))
         elif op == "select":
             parts = [x.strip() for x in _split_top(rest)]
             c, pc = self._op("i1", parts[0].split()[1])
             t1, a = parts[1].split(None, 1)
             t2, b = parts[2].split(None, 1)
             (x, px), (y, py) = self._op(t1, a), self._op(t2, b)
-            self._set(name, z3.If(c, x, y), z3.Or(pc, z3.If(c, px, py)))
+            self._set(name, self._if(c, x, y), z3.Or(pc, z3.If(c, px, py)))
         elif op in ("sext", "zext", "trunc", "fptosi", "fptoui", "sitofp", "uitofp", "fpext", "fptrunc", "bitcast"):
             m2 = re.match(r"(\S+) (\S+) to (\S+)$", rest)
             if not m2:
@@ -279,6 +374,9 @@ class _Fn:
             if "nneg" in flags:
                 px = z3.Or(px, x < 0)
             r, p = self._cast(op, ft, tt, x, px)
+            if op == "trunc" and flags & {"nuw", "nsw"} and tt != "i1":
+                back = z3.ZeroExt(x.size() - r.size(), r) if "nuw" in flags else z3.SignExt(x.size() - r.size(), r)
+                p = z3.Or(p, back != x)
             self._set(name, r, p)
         elif op == "freeze":
             t, tok = rest.split(None, 1)
@@ -295,9 +393,20 @@ class _Fn:
                 if c is None:
                     raise Unsupported(f"phi from {pred} before it branches here (a loop?)")
                 x, px = self._op(t, tok)
-                v = x if v is None else z3.If(c, x, v)
+                v = x if v is None else self._if(c, x, v)
                 p = px if p is None else z3.If(c, px, p)
             self._set(name, v, p)
+        elif op == "call" and re.match(r"void @llvm\.lifetime\.", rest):
+            return
+        elif op == "call" and re.match(r"void (?:addrspace\(\d+\) )?@llvm\.memset\.", rest):
+            m2 = re.search(r"\(ptr (?:[\w()]+ )*(%[\w.]+), i8 (\S+), i(?:16|32|64) (\d+), i1 false\)", rest)
+            if not m2:
+                raise Unsupported(f"call {rest}")
+            v, pv = self._op("i8", m2.group(2))
+            self._ub(lab, pv)
+            ptr = self._ptr(m2.group(1))
+            for k in range(int(m2.group(3))):
+                self._store(lab, ("ptr", ptr[1], ptr[2] + k), v)
         elif op == "call":
             m2 = _INTRINSIC.match(rest)
             if not m2:
@@ -327,6 +436,14 @@ class _Fn:
             self._set(name, r, p)
         else:
             raise Unsupported(op)
+
+    @staticmethod
+    def _if(c, x, y):
+        if isinstance(x, tuple) or isinstance(y, tuple):
+            if not (isinstance(x, tuple) and isinstance(y, tuple) and x[1] == y[1]):
+                raise Unsupported("a pointer into one of two objects")
+            return ("ptr", x[1], z3.If(c, x[2], y[2]))
+        return z3.If(c, x, y)
 
     def _typed2(self, rest):
         t, rest = rest.split(None, 1)
@@ -378,6 +495,13 @@ class _Fn:
             raise Unsupported("a loop")
 
     def result(self):
+        if self.ret_type == "void":
+            if not self.mem_rets:
+                raise Unsupported("no return")
+            mem = None
+            for c, m in self.mem_rets:
+                mem = dict(m) if mem is None else {k: z3.If(c, m[k], mem[k]) for k in m}
+            return mem, z3.BoolVal(False), self.ub
         if not self.rets:
             raise Unsupported("no return")
         v = p = None
@@ -385,6 +509,62 @@ class _Fn:
             v = x if v is None else z3.If(c, x, v)
             p = px if p is None else z3.If(c, px, p)
         return v, p, self.ub
+
+
+def _post_order(roots):
+    seen, out = set(), []
+    stack = [(t, False) for t in reversed(roots)]
+    while stack:
+        t, done = stack.pop()
+        if done:
+            out.append(t)
+            continue
+        if t.get_id() in seen:
+            continue
+        seen.add(t.get_id())
+        stack.append((t, True))
+        stack.extend((c, False) for c in reversed(t.children()))
+    return out
+
+
+def _sweep(roots_a, roots_b, budget_ms: int, calls: int = 300, seconds: float = 60.0):
+    """roots_b with each of its terms that z3 proves equal to one of
+    roots_a's, on every input, replaced by it, smallest first (the terms
+    where the two functions part, such as a clamp's two forms of one value):
+    what follows them is then the same term in both, which the final query
+    need not bit-blast twice (a float multiply of each, a division). A
+    replacement is an equality proven outright, so the final query's answer
+    is the same with or without it. Bounded: `calls` solver calls of at
+    most budget_ms each, `seconds` in all."""
+    import time
+    t_end = time.monotonic() + seconds
+
+    def only(roots, other_ids):
+        return [t for t in _post_order(roots) if t.get_id() not in other_ids and not z3.is_bool(t)
+                and not z3.is_array(t) and t.num_args() > 0]
+    unmatched = set()
+    while calls > 0 and time.monotonic() < t_end:
+        ids_a = {t.get_id() for t in _post_order(roots_a)}
+        ids_b = {t.get_id() for t in _post_order(roots_b)}
+        a_only = only(roots_a, ids_b)
+        b_only = [t for t in only(roots_b, ids_a) if t.get_id() not in unmatched]
+        if not b_only:
+            break
+        tb, found = b_only[0], False
+        for ta in a_only:
+            if ta.sort() != tb.sort() or calls <= 0 or time.monotonic() >= t_end:
+                continue
+            calls -= 1
+            s = z3.Solver()
+            s.set("timeout", budget_ms)
+            s.add(ta != tb if not z3.is_fp(ta) else z3.Not(z3.fpToIEEEBV(ta) == z3.fpToIEEEBV(tb)))
+            if s.check() == z3.unsat:
+                roots_b = [z3.substitute(r, (tb, ta)) for r in roots_b]
+                found = True
+                break
+        if not found:
+            unmatched.add(tb.get_id())  # the mutant's own term (no counterpart): the ones after it may match
+    return roots_b
 
 
 def prove(ir_a: str, ir_b: str, name: str, timeout_ms: int = 60000):
@@ -397,16 +577,33 @@ def prove(ir_a: str, ir_b: str, name: str, timeout_ms: int = 60000):
         fa, fb = _functions(ir_a).get(name), _functions(ir_b).get(name)
         if fa is None or fb is None:
             return "declined", f"no function {name}"
-        if fa[0] != fb[0] or [t for t, _ in fa[1]] != [t for t, _ in fb[1]] or fa[0] == "void":
+        if fa[0] != fb[0] or [a[0] for a in fa[1]] != [a[0] for a in fb[1]]:
             return "declined", "the signatures differ"
-        args = [z3.Const(f"arg{i}", _sort(t)) if t != "i1" else z3.Bool(f"arg{i}") for i, (t, _) in enumerate(fa[1])]
-        va, pa, ua = _Fn(fa, args).result()
-        vb, pb, ub = _Fn(fb, args).result()
+        args, memory, objects = [], {}, []
+        for i, (t, _, attrs) in enumerate(fa[1]):
+            if t == "ptr":
+                # each pointer argument its own object, of any contents
+                memory[i] = z3.Array(f"mem{i}", z3.BitVecSort(64), z3.BitVecSort(8))
+                args.append(("ptr", i, z3.BitVecVal(0, 64)))
+                size = re.search(r"dereferenceable\((\d+)\)", attrs)
+                if not size:
+                    return "declined", f"argument {i} points to an object of unknown size"
+                objects.append((i, int(size.group(1))))
+            else:
+                args.append(z3.Const(f"arg{i}", _sort(t)) if t != "i1" else z3.Bool(f"arg{i}"))
+        va, pa, ua = _Fn(fa, args, memory).result()
+        vb, pb, ub = _Fn(fb, args, memory).result()
     except (Unsupported, KeyError, ValueError, IndexError) as e:
         return "declined", str(e) or type(e).__name__
+    if isinstance(va, dict):
+        keys = sorted(va)
+        swept = _sweep([va[k] for k in keys] + [pa, ua], [vb[k] for k in keys] + [pb, ub], 5000)
+        vb, (pb, ub) = dict(zip(keys, swept[:len(keys)])), swept[len(keys):]
     s = z3.Solver()
     s.set("timeout", timeout_ms)
-    if z3.is_fp(va):  # the same bits, any NaN for a NaN
+    if isinstance(va, dict):  # a void function: every byte of every object it was given, afterwards
+        same = z3.And([z3.Select(va[i], k) == z3.Select(vb[i], k) for i, size in objects for k in range(size)])
+    elif z3.is_fp(va):  # the same bits, any NaN for a NaN
         same = z3.Or(z3.And(z3.fpIsNaN(va), z3.fpIsNaN(vb)), z3.fpToIEEEBV(va) == z3.fpToIEEEBV(vb))
     else:
         same = vb == va
@@ -419,5 +616,5 @@ def prove(ir_a: str, ir_b: str, name: str, timeout_ms: int = 60000):
         def show(x):
             v = m.eval(x, model_completion=True)
             return str(v.as_signed_long()) if z3.is_bv_value(v) else str(v)
-        return "differs", ", ".join(f"{x} = {show(x)}" for x in args)
+        return "differs", ", ".join(f"{x} = {show(x)}" for x in args if not isinstance(x, tuple)) or "some memory"
     return "declined", f"solver: {s.reason_unknown()}"

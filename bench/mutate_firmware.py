@@ -268,17 +268,24 @@ def helper_unit(text: str, helper) -> str:
             + f'extern "C" {ret} w2r_probe({args}) {{ return {qual + "::" if qual else ""}{name}({call}); }}\n')
 
 
-def _probe_ir(src: Path, flags, dirs, link, out_dir: Path):
+def _probe_ir(src: Path, flags, dirs, link, out_dir: Path, keep=None):
     """clang -O2's IR of a probe unit, or None if it does not build. A call
     out of it into another source (round_to_i32 in w2r_estimator.cpp) is
     inlined: those sources' IR linked in (llvm-link), everything but
     w2r_probe internalised and optimised again (opt -O2), so the proof sees
     the called code, not an unknown function."""
     ll = src.with_suffix(".ll")
-    cmd = [CLANG, *flags, "-std=c++11", "-O2", "-w", "-emit-llvm", *[f"-I{d}" for d in dirs]]
+    # -ffp-contract=off: no llvm.fmuladd, which may or may not round twice
+    cmd = [CLANG, *flags, "-std=c++11", "-O2", "-ffp-contract=off", "-w", "-emit-llvm", *[f"-I{d}" for d in dirs]]
     if run([*cmd, "-S", str(src), "-o", str(ll)], out_dir).returncode != 0:
         return None
     text = ll.read_text()
+    if keep is None:
+        keep = "w2r_probe"
+    elif callable(keep):
+        keep = keep(text)
+        if keep is None:
+            return None
     if not link or not re.search(r"call [^\n]*@(?!llvm\.)", text):
         return text
     suffix = CLANG[len("clang++"):]   # "-19": the same LLVM's llvm-link and opt
@@ -292,9 +299,62 @@ def _probe_ir(src: Path, flags, dirs, link, out_dir: Path):
     linked = out_dir / f"{src.stem}.linked.bc"
     if run([f"llvm-link{suffix}", *map(str, bcs), "-o", str(linked)], out_dir).returncode != 0:
         return None
-    r = run([f"opt{suffix}", "--internalize-public-api-list=w2r_probe", "--passes=internalize,default<O2>",
+    r = run([f"opt{suffix}", f"--internalize-public-api-list={keep}", "--passes=internalize,default<O2>",
              str(linked), "-S", "-o", str(ll)], out_dir)
     return ll.read_text() if r.returncode == 0 else None
+
+
+_METHOD = re.compile(r"^(?:[\w:<>]+[ *&]+)+(\w+)::(\w+)\(")
+
+
+def method_at(text: str, no: int):
+    """(class, method) of the out-of-line method (no constructor) whose body
+    holds line `no`, or None."""
+    lines = text.split("\n")
+    for i, line in enumerate(lines):
+        m = _METHOD.match(line)
+        if not m or m.group(1) == m.group(2):
+            continue
+        end = next((j for j in range(i + 1, len(lines)) if lines[j] == "}"), None)
+        if end is not None and i + 1 <= no <= end + 1:
+            return m.group(1), m.group(2)
+    return None
+
+
+def prove_method(original: str, mutated: str, no: int, name: str, dirs, out_dir: Path, link=()):
+    """("proven" | "differs" | "declined", detail) for a mutant inside a
+    method: bench/ir_smt.py on the method alone (the file's other functions
+    and those it calls from `link` inlined), with the object and each
+    argument it points to as memory of any contents: for every such state
+    and argument on which the original is defined, the mutant leaves every
+    byte of them as the original does (and returns the same). Then the
+    mutant, which changes only this method, behaves as the original in any
+    sequence of calls."""
+    import ir_smt
+    where = method_at(original, no)
+    if where is None or method_at(mutated, no) != where:
+        return "declined", "not inside a method"
+    cls, meth = where
+    pattern = re.compile(r"@(_ZN\w*?%d%s%d%sE\w*)\(" % (len(cls), cls, len(meth), meth))
+
+    def mangled(text):
+        m = pattern.search(text)
+        return m.group(1) if m else None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for target, flags in IR_TARGETS:
+        irs = []
+        for tag, text in (("a", original), ("b", mutated)):
+            src = out_dir / f"unit_{tag}_{target}_{name}"
+            src.write_text(text)
+            ir = _probe_ir(src, flags, dirs, link, out_dir, keep=mangled)
+            if ir is None:
+                return "declined", f"{cls}::{meth} does not build for {target}"
+            irs.append(ir)
+        fn = mangled(irs[0])
+        verdict, detail = ir_smt.prove(irs[0], irs[1], fn, timeout_ms=120000)
+        if verdict != "proven":
+            return verdict, f"{target}: {detail}"
+    return "proven", f"{cls}::{meth}(), z3 over every state and argument, {' and '.join(t for t, _ in IR_TARGETS)}"
 
 
 def prove_helper(original: str, mutated: str, no: int, dirs, out_dir: Path, link=()):
@@ -446,8 +506,11 @@ def score_file(name: str, survivors_out, only=None) -> tuple:
                     break
             same = ok and not dead and all(b.optimised(u, mdir / "opt") == base_code[u] for u in users)
             ir_levels = [] if same or not ok or dead else same_ir(base_ir, {u: b.ir(u, mdir / "ir") for u in users})
+            others = [c for c in b.cpp if c.name != name]
             smt = ("declined", "") if same or ir_levels or not ok or dead else \
-                prove_helper(original, mutated, no, b.dirs, mdir / "smt", [c for c in b.cpp if c.name != name])
+                prove_helper(original, mutated, no, b.dirs, mdir / "smt", others)
+            if smt[0] == "declined" and method_at(original, no) and not (same or ir_levels or not ok or dead):
+                smt = prove_method(original, mutated, no, name, b.dirs, mdir / "smt", others)
             target.write_text(original)
             shutil.rmtree(mdir, ignore_errors=True)
             if not ok:

@@ -151,3 +151,33 @@ def test_a_helper_is_found_and_wrapped_for_the_proof():
     assert unit.endswith('}\n}\nextern "C" int16_t w2r_probe(int32_t k, int32_t term_cap) '
                          '{ return w2r::cap_for(k, term_cap); }\n')
     assert "twice" not in unit and "reset" not in unit
+
+
+def test_z3_compares_what_a_method_leaves_in_its_object():
+    """ir_smt on a method (mutate_firmware's proof for a mutant inside one,
+    such as Pid::configure's window clamp): the object and the argument it
+    reads are memory of any contents; the mutant is equivalent when it
+    leaves every byte of them as the original does. A window clamped with
+    `n == 0 ? 1 : min(n, 4)` and with `n < 2 ? 1 : min(n, 4)`, stored at
+    byte 5 and 10^6 divided by it at byte 8, is proven; storing at byte 6
+    instead, or the clamp at 3, is not."""
+    import ir_smt
+
+    def method(cond, at="5", cap="4"):
+        return ("define void @m(ptr noundef nonnull align 4 dereferenceable(12) %0, "
+                "ptr noundef nonnull readonly dereferenceable(1) %1) {\n"
+                "  %3 = load i8, ptr %1, align 1\n"
+                f"  %4 = {cond}\n"
+                f"  %5 = tail call i8 @llvm.umin.i8(i8 %3, i8 {cap})\n"
+                "  %6 = select i1 %4, i8 1, i8 %5\n"
+                f"  %7 = getelementptr inbounds i8, ptr %0, i64 {at}\n"
+                "  store i8 %6, ptr %7, align 1\n"
+                "  %8 = zext i8 %6 to i32\n"
+                "  %9 = udiv i32 1000000, %8\n"
+                "  %10 = getelementptr inbounds i8, ptr %0, i64 8\n"
+                "  store i32 %9, ptr %10, align 4\n"
+                "  ret void\n}\n")
+    original = method("icmp eq i8 %3, 0")
+    assert ir_smt.prove(original, method("icmp ult i8 %3, 2"), "m") == ("proven", None)
+    assert ir_smt.prove(original, method("icmp ult i8 %3, 2", at="6"), "m")[0] == "differs"
+    assert ir_smt.prove(original, method("icmp ult i8 %3, 2", cap="3"), "m")[0] == "differs"
