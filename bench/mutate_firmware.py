@@ -34,7 +34,10 @@ and for avrxmega3, at -O2 or at -O3 (instcombine makes `v < lo ? lo : v`
 and `v <= lo ? lo : v` the same llvm.smax); and, for a mutant inside a pure
 helper (a function at namespace scope of scalar arguments), a z3 proof
 (bench/ir_smt.py) that the helper's mutant returns the original's value
-for every argument on which the original is defined, on both targets
+for every argument on which the original is defined, on both targets; for
+one inside a loop-free method, the same proof over every state of the
+object and of what its arguments point to (every byte left as the
+original leaves it)
 (`apt-get install clang-19`, `pip install -e .[bench]` for z3; without them
 these checks prove nothing and the object-code check stands alone). The
 provers check themselves on a clamp before each run. --rerun FILE runs only
