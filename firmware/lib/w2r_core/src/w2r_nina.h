@@ -7,7 +7,7 @@
 // control loop can afford neither. Here a command is one transfer and its
 // reply another, each started only when the ready line is already LOW, at
 // most one per poll() (one loop() pass), so a pass spends at most one short
-// transfer (<= ~80 bytes at 8 MHz) on the module and never waits for it.
+// transfer (<= ~140 bytes at 8 MHz) on the module and never waits for it.
 //
 // Frames: START 0xE0, command, parameter count, each parameter as its
 // length (one byte; two for the data commands) and bytes, END 0xEE. The
@@ -36,7 +36,7 @@ enum : uint8_t {
 };
 const uint8_t WL_CONNECTED = 3;
 
-const uint8_t CMD_MAX = 80;   // the largest command we build (INSERT_DATABUF of 64 bytes, 73 in all)
+const uint8_t CMD_MAX = 144;  // the largest command we build (INSERT_DATABUF of 128 bytes, 137 in all)
 const uint8_t REPLY_MAX = 72; // parameters of the largest reply we read (GET_DATABUF of 64)
 
 class Link {

@@ -34,7 +34,12 @@ const uint32_t STATUS_PERIOD_US = 250000;
 const uint32_t JOIN_TIMEOUT_US = 15000000;
 const uint32_t CHECK_PERIOD_US = 1000000;
 const uint32_t REJOIN_US = 2000000;
-const uint8_t CHUNK = 64;               // INSERT_DATABUF bytes per transfer
+// INSERT_DATABUF bytes per transfer: nina-fw takes up to its 4 KiB SPI
+// buffer in one (WiFiNINA sends a whole write() so); 128 keeps a transfer
+// (~3,200 cycles on the 4809) under the dearest poll, a command's tag
+// check, while each transfer and its reply cost ~1,100 cycles besides the
+// bytes: a 5-frame batch goes in three, not six.
+const uint8_t CHUNK = 128;
 const char SSID[] = W2R_WIFI_SSID;
 const char PASS[] = W2R_WIFI_PASS;
 const uint16_t PORT = W2R_WIFI_PORT;

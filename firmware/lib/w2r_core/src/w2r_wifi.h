@@ -11,7 +11,7 @@
 // sequence numbers; tee() takes them from the board's serial_write), whole
 // frames only, batched into one datagram every SEND_PERIOD_US: the module
 // lets a packet leave only every ~20 ms and loses faster ones (WiFiNINA
-// issue 192), so 100 frames/s travel as ~40 packets/s of 2-3 frames. They go
+// issue 192), so 100 frames/s travel as ~20 packets/s of ~5 frames. They go
 // to the host whose authenticated datagram came last (while none came for
 // AUTH_HOLD_US: whoever sent one, so a monitor without the key can watch).
 //
@@ -46,10 +46,16 @@ namespace w2r {
 class Wifi : public WifiConfig {
 public:
     enum State : uint8_t { OFF = proto::WIFI_OFF, JOINING = proto::WIFI_JOINING, UP = proto::WIFI_UP, LOST = proto::WIFI_LOST };
-    // bytes: seven telemetry frames: 25 ms of them, the ~12 ms a send takes,
-    // and the once-a-second announce that makes the next batch wait a period
-    static const uint16_t BATCH_MAX = 448;
-    static const uint32_t SEND_PERIOD_US = 25000;  // 40 packets/s, above the module's 20 ms spacing
+    // bytes: thirteen telemetry frames: 50 ms of them, the ~10 ms a send
+    // takes, and the once-a-second announce that makes the next batch wait a
+    // period (the announce's 50 ms more)
+    static const uint16_t BATCH_MAX = 13 * 64;
+    // 20 packets/s of ~5 frames, under the module's ~50/s (a packet every
+    // ~20 ms): a packet's fixed cost on the AVR (its START_CLIENT_TCP,
+    // SEND_DATA_UDP, their replies, and a short last INSERT_DATABUF) is paid
+    // half as often as at 25 ms (bench/bench_avr_cycles.py); a frame waits
+    // up to 50 ms on the robot, which a monitor or a fit does not notice.
+    static const uint32_t SEND_PERIOD_US = 50000;
     static const uint32_t REPLY_TIMEOUT_US = 100000;
     static const uint32_t ANNOUNCE_US = 1000000;
     // The announce goes to every host on the network (255.255.255.255) at
