@@ -278,7 +278,16 @@ inline void Controller::leg_step(uint8_t i, uint32_t now_us) {
     }
     int16_t d = pid_[i].update(gait_.target(i), counts_[i]);
     motor_[i].drive(b_, d);
+#if defined(__AVR__) && !defined(__AVR_ATmega328P__)
+    // The stall watch inlined with i a constant (inner_step writes the legs
+    // out here): its Watch at a fixed address, where the call recomputed
+    // &watch_[leg] (a multiply by 13) for the members it touched; the
+    // inner step 1819 -> 1704 cycles (4809 simulation). Motor::write the
+    // same way saved nothing there and cost 546 B.
+    if (safety_.check_stall_at(i, d, pid_[i].output_limit(), counts_[i], gait_.target(i))) {
+#else
     if (safety_.check_stall(i, d, pid_[i].output_limit(), counts_[i], gait_.target(i))) {
+#endif
         trip(safety_.fault(), now_us);
     }
 }

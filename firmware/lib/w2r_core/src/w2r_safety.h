@@ -87,6 +87,16 @@ public:
     // loop pointers on the 4809 (as Pid::update did; w2r_pid.h).
     bool check_stall(uint8_t leg, int16_t duty, int16_t limit, int32_t counts, int32_t target)
         __attribute__((noinline));
+#if defined(__AVR__) && !defined(__AVR_ATmega328P__)
+    // The same, inlined where the leg is a constant (the real target's
+    // written-out inner step, Controller::leg_step): watch_[leg] is then a
+    // fixed address, which the out-of-line call recomputed (leg x 13) at
+    // every member it touched (the 4809 simulation: see w2r_controller.cpp).
+    __attribute__((always_inline)) bool check_stall_at(uint8_t leg, int16_t duty, int16_t limit, int32_t counts,
+                                                        int32_t target) {
+        return stall_step(leg, duty, limit, counts, target);
+    }
+#endif
     // The same with the target held where it was (the unit tests of the
     // saturation and effort watches on their own).
     bool check_stall(uint8_t leg, int16_t duty, int16_t limit, int32_t counts) {
@@ -130,6 +140,77 @@ private:
     };
     Watch watch_[cfg::LEG_COUNT];
     uint8_t fault_;
+
+    // check_stall's body (one copy: the out-of-line call and check_stall_at).
+    __attribute__((always_inline)) bool stall_step(uint8_t leg, int16_t duty, int16_t limit, int32_t counts,
+                                                    int32_t target) {
+        Watch& w = watch_[leg];
+        const uint16_t t16 = (uint16_t)target;
+        if (t16 != w.ref_target) {
+            w.ref_target = t16;
+            w.asked = true;
+        }
+        // A zero limit (a parameter set to 0) is "motor off", never saturation.
+        // Ticks below the motion threshold (most of them) stop here: motion
+        // since the last reset still shows at the next pushing tick as
+        // counts != ref.
+        // |duty| once (both signs compared as one: the 328P's flash)
+        const uint16_t mag = (uint16_t)(duty < 0 ? -duty : duty);
+        const uint16_t lim = (uint16_t)limit;
+        if (limit <= 0 || mag < (lim < (uint16_t)cfg::MOTION_PWM ? lim : (uint16_t)cfg::MOTION_PWM)) {
+            w.on = false;
+            w.pushing = false;
+            return false;
+        }
+        const bool push = mag >= (lim < (uint16_t)cfg::STALL_EFFORT_PWM ? lim : (uint16_t)cfg::STALL_EFFORT_PWM);
+        const bool sat = mag >= lim;
+        // 16 bits of the count: a leg's travel is a few thousand counts, so
+        // the difference since the last motion never wraps.
+        const uint16_t c16 = (uint16_t)counts;
+        const int16_t moved = (int16_t)(uint16_t)(c16 - w.ref_counts);
+        if (moved > STALL_JITTER_COUNTS || moved < -STALL_JITTER_COUNTS) {
+            w.ref_counts = c16;
+            w.stalled_ticks = 0;
+            w.push_ticks = 0;
+            w.idle_effort = 0;
+            w.asked = false;
+            w.on = sat;
+            w.pushing = push;
+            return false;
+        }
+        bool stalled = false;
+        if (w.asked) {
+            w.idle_effort += (uint16_t)(mag >> MOTION_SHIFT);
+            if (w.idle_effort >= MOTION_BUDGET) {
+                w.idle_effort = MOTION_BUDGET;  // held: the fault latches once, the sum must not wrap
+                stalled = true;
+            }
+        }
+        if (!push) {
+            w.on = false;
+            w.pushing = false;
+        } else {
+            // Ticks of this push so far (the first pushing tick starts it at 0).
+            if (!w.pushing) {
+                w.pushing = true;
+                w.push_ticks = 0;
+            } else if (++w.push_ticks >= EFFORT_TICKS) {
+                w.push_ticks = EFFORT_TICKS;
+                stalled = true;
+            }
+            if (sat) {
+                if (w.on && ++w.stalled_ticks >= STALL_TICKS) {
+                    w.stalled_ticks = STALL_TICKS;
+                    stalled = true;
+                }
+                w.on = true;
+            } else {
+                w.on = false;
+            }
+        }
+        if (!stalled) return false;
+        return trip(leg == cfg::LEG_FRONT ? proto::FAULT_STALL_FRONT : proto::FAULT_STALL_REAR);
+    }
 };
 
 }  // namespace w2r
