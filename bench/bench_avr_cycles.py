@@ -77,10 +77,10 @@ ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "build" / "avr"
 ELF = BUILD / "bench_cycles.elf"
 WIFI_ELF = BUILD / "bench_wifi_cycles.elf"
-# The WiFi link at full rate: a packet every SEND_PERIOD_US = 25 ms
+# The WiFi link at full rate: a packet every SEND_PERIOD_US = 50 ms
 # (w2r_wifi.h); commands: heartbeats at 4/s (a quarter of a 1 s link
 # timeout) and a few a second more, 10/s in all.
-WIFI_PACKETS_HZ = 40
+WIFI_PACKETS_HZ = 20
 WIFI_COMMANDS_HZ = 10
 F_CPU = 16_000_000
 SPI_CYCLES_PER_BYTE = 18
@@ -134,7 +134,7 @@ def parse_wifi(text: str) -> dict:
             out.setdefault(parts[1][:-6], {})["bytes"] = int(parts[2])
         elif len(parts) == 6 and parts[0] == "W2R":
             out.setdefault(parts[1], {})["cycles"] = int(parts[4])
-    if "nina_insert_64" not in out or "mulcheck" not in out:
+    if "nina_insert_128" not in out or "mulcheck" not in out:
         fail(f"no results from simavr for {WIFI_ELF.name}:\n{text[-2000:]}")
     if out["mulcheck"]:
         fail(f"the firmware's 16x16->32 multiplies (w2r_units.h) disagree with gcc's on {out['mulcheck']} "
@@ -149,9 +149,9 @@ def wifi_rows(w: dict, micros: float) -> tuple:
     def t(name, n=1, extra_bytes=0):
         s = w[name]
         return n * (s["cycles"] + micros + (s.get("bytes", 0) + extra_bytes) * SPI_CYCLES_PER_BYTE)
-    # a packet: beginPacket (16 B), the 8-byte header and the batch in
-    # 64-byte pieces (2.5 frames of 63 B: three), endPacket; five replies
-    packet = (t("nina_command_small", 1, 9) + t("nina_insert_64", 3) + t("nina_command_small")
+    # a packet: beginPacket (16 B), the 12-byte header and the batch in
+    # 128-byte pieces (5 frames of 63 B: three), endPacket; five replies
+    packet = (t("nina_command_small", 1, 9) + t("nina_insert_128", 3) + t("nina_command_small")
               + t("nina_reply_small", 5))
     # a command in: avail, remote, read (three commands, two short replies,
     # the datagram), then the tag and CRC in a pass of their own
@@ -159,10 +159,10 @@ def wifi_rows(w: dict, micros: float) -> tuple:
                + w["wifi_command_check"]["cycles"] + micros)
     rows = [
         ("WiFi: telemetry frame into the UDP batch", w["wifi_tee_frame"]["cycles"], "telemetry_hz"),
-        (f"WiFi: one packet to the NINA ({WIFI_PACKETS_HZ}/s, 2.5 frames)", packet, WIFI_PACKETS_HZ),
+        (f"WiFi: one packet to the NINA ({WIFI_PACKETS_HZ}/s, 5 frames)", packet, WIFI_PACKETS_HZ),
         (f"WiFi: one command received + tag check ({WIFI_COMMANDS_HZ}/s)", command, WIFI_COMMANDS_HZ),
     ]
-    worst = max(t("nina_insert_64"), t("nina_reply_datagram"), w["wifi_command_check"]["cycles"] + micros)
+    worst = max(t("nina_insert_128"), t("nina_reply_datagram"), w["wifi_command_check"]["cycles"] + micros)
     return rows, worst
 
 

@@ -11,6 +11,8 @@
 #include <Arduino.h>
 #include <avr/sleep.h>
 
+#include <new>
+
 #include "../src/w2r_usart.h"
 #include "bench_console.h"
 #include "w2r_frame.h"
@@ -134,12 +136,16 @@ uint32_t mul_mismatches() {
 }
 
 uint8_t wifi_mem[sizeof(w2r::Wifi)];
-uint8_t data[64];
+uint8_t data[128];
+// The driver measured below lives where the Wifi of the tee section was
+// (done by then): on the stack, beside that Wifi, the 328P's 2 KB ran out.
+static_assert(sizeof(w2r::nina::Link) <= sizeof wifi_mem, "the Link fits the Wifi's room");
+w2r::nina::Link& fresh_link() { return *new (wifi_mem) w2r::nina::Link(); }
 
 // One command built and sent (the ready line low: one poll, one transfer).
 __attribute__((noinline)) void measure_send(const __FlashStringHelper* name, uint8_t cmd, uint8_t n, uint32_t bias) {
     Stat s = {0, 0, 0, 0};
-    w2r::nina::Link link;
+    w2r::nina::Link& link = fresh_link();
     uint8_t sock = 0;
     for (int i = 0; i < 20; ++i) {
         board.reply = 0;
@@ -159,7 +165,7 @@ __attribute__((noinline)) void measure_send(const __FlashStringHelper* name, uin
 __attribute__((noinline)) void measure_reply(const __FlashStringHelper* name, uint8_t cmd, const uint8_t* rep,
                                              uint8_t len, uint32_t bias) {
     Stat s = {0, 0, 0, 0};
-    w2r::nina::Link link;
+    w2r::nina::Link& link = fresh_link();
     uint8_t sock = 0;
     for (int i = 0; i < 20; ++i) {
         board.reply = 0;
@@ -235,7 +241,7 @@ void setup() {
         }
         report(F("wifi_mac_2_blocks"), two, 0);
     }
-    measure_send(F("nina_insert_64"), w2r::nina::INSERT_DATABUF, 64, bias);
+    measure_send(F("nina_insert_128"), w2r::nina::INSERT_DATABUF, 128, bias);
     measure_send(F("nina_command_small"), w2r::nina::SEND_DATA_UDP, 0, bias);
     static const uint8_t R1[] = {0xE0, 0xB9, 1, 1, 1, 0xEE, 0, 0};
     measure_reply(F("nina_reply_small"), w2r::nina::SEND_DATA_UDP, R1, sizeof R1, bias);

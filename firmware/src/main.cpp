@@ -377,13 +377,25 @@ W2R_USART_ISRS
 
 // Encoder edges (w2r_encoder_ports.h): one handler per port carrying an
 // encoder line; it clears the flags it saw (write 1s) and samples both legs.
-#ifdef ARDUINO_ARCH_MEGAAVR
+#if defined(ARDUINO_ARCH_MEGAAVR) && defined(__AVR__)
+// The real chip: the handler in assembly where the layout allows, else a
+// frame around the C++ one (w2r_encoder_ports.h).
+#define W2R_PORT_ISR(vect, vport, index)                                \
+    __attribute__((noinline, used)) void port_handler_##index() {       \
+        uint8_t f = vport.INTFLAGS;                                     \
+        vport.INTFLAGS = f;                                             \
+        w2r::encports::sample(controller, index, f);                    \
+    }                                                                   \
+    W2R_ENC_PORT_ISR_ASM(vect, index, controller, port_handler_##index)
+#elif defined(ARDUINO_ARCH_MEGAAVR)
 #define W2R_PORT_ISR(vect, vport, index)              \
     ISR(vect) {                                       \
         uint8_t f = vport.INTFLAGS;                   \
         vport.INTFLAGS = f;                           \
         w2r::encports::sample(controller, index, f);  \
     }
+#endif
+#ifdef ARDUINO_ARCH_MEGAAVR
 #if W2R_ENC_PORTS & 0x01
 W2R_PORT_ISR(PORTA_PORT_vect, VPORTA, 0)
 #endif

@@ -166,6 +166,99 @@ inline void init(Controller& c) {
 }  // namespace encports
 }  // namespace w2r
 
+#if defined(ARDUINO_ARCH_MEGAAVR) && defined(__AVR__)
+namespace w2r {
+namespace encports {
+// The ATmega4809's port handlers in assembly (not the HIL's shim of the
+// chip, which runs the C++ above). avr-gcc 5.4 saves r0, r1 and SREG in
+// every handler and the registers its decoding spreads over: 61 AVRxt
+// cycles from the vector to RETI on this board (2x decoding, one leg's A
+// on each port). Here, for a port whose one A line is a 1x / 2x leg's, the
+// flags are cleared and tested, the sense taken from the levels as
+// sample_leg takes it (2x: A != B; 1x: B low, A high by definition) and
+// the leg's 16-bit count stepped, with SREG, r24 and r25 saved: ~47. Any
+// other layout (a 4x leg, both A lines on one port) assembles the
+// generic frame instead, which calls handle<PORT>(), the C++ handler, with
+// every call-clobbered register saved. firmware/avr4809/cycles.py times
+// both from the ELF; tests/test_firmware_4809_sim.py turns the legs.
+W2R_FOLD constexpr uint8_t vport_in(uint8_t p) { return (uint8_t)(4 * p + 2); }        // VPORTx.IN
+W2R_FOLD constexpr uint8_t vport_flags(uint8_t p) { return (uint8_t)(4 * p + 3); }     // VPORTx.INTFLAGS
+W2R_FOLD bool fast_port(uint8_t p) {
+    return cfg::ENC_DECODING[0] != 4 && cfg::ENC_DECODING[1] != 4 && (a_port(0) == p) != (a_port(1) == p);
+}
+W2R_FOLD uint8_t fast_leg(uint8_t p) { return a_port(0) == p ? 0 : 1; }
+}  // namespace encports
+}  // namespace w2r
+static_assert(&VPORTB_IN == (volatile uint8_t*)4 + 2 && &VPORTE_INTFLAGS == (volatile uint8_t*)16 + 3,
+              "VPORTx is 4 bytes from 0 (DIR, OUT, IN, INTFLAGS): iom4809.h");
+
+#define W2R_ENC_PORT_ISR_ASM(vect, index, controller, handler)                                          \
+    ISR(vect, ISR_NAKED) {                                                                               \
+        __asm__ __volatile__(                                                                            \
+            ".if %[fast]\n\t"                                                                            \
+            "push r24\n\t"                                                                               \
+            "in r24, __SREG__\n\t"                                                                       \
+            "push r24\n\t"                                                                               \
+            "push r25\n\t"                                                                               \
+            "in r24, %[flags]\n\t"                                                                       \
+            "out %[flags], r24\n\t"                                                                      \
+            "sbrs r24, %[abit]\n\t"                                                                      \
+            "rjmp 9f\n\t"                                                                                \
+            "in r25, %[bin]\n\t"                                                                         \
+            ".if %[dec] == 2\n\t"                                                                        \
+            "in r24, %[ain]\n\t"                                                                         \
+            "sbrc r24, %[abit]\n\t"                                                                      \
+            ".endif\n\t"                                                                                 \
+            "com r25\n\t" /* B's bit: B ^ A (2x), !B (1x): set = forward */                              \
+            "sbrs r25, %[bbit]\n\t"                                                                      \
+            "rjmp 1f\n\t"                                                                                \
+            "lds r24, %[raw]\n\t"                                                                        \
+            "lds r25, %[raw]+1\n\t"                                                                      \
+            "adiw r24, 1\n\t"                                                                            \
+            "rjmp 2f\n\t"                                                                                \
+            "1:\n\t"                                                                                     \
+            "lds r24, %[raw]\n\t"                                                                        \
+            "lds r25, %[raw]+1\n\t"                                                                      \
+            "sbiw r24, 1\n\t"                                                                            \
+            "2:\n\t"                                                                                     \
+            "sts %[raw], r24\n\t"                                                                        \
+            "sts %[raw]+1, r25\n\t"                                                                      \
+            "9:\n\t"                                                                                     \
+            "pop r25\n\t"                                                                                \
+            "pop r24\n\t"                                                                                \
+            "out __SREG__, r24\n\t"                                                                      \
+            "pop r24\n\t"                                                                                \
+            "reti\n\t"                                                                                   \
+            ".else\n\t"                                                                                  \
+            "push r1\n\t"                                                                                \
+            "push r0\n\t"                                                                                \
+            "in r0, __SREG__\n\t"                                                                        \
+            "push r0\n\t"                                                                                \
+            "clr r1\n\t"                                                                                 \
+            "push r18\n\tpush r19\n\tpush r20\n\tpush r21\n\tpush r22\n\tpush r23\n\t"                      \
+            "push r24\n\tpush r25\n\tpush r26\n\tpush r27\n\tpush r30\n\tpush r31\n\t"                      \
+            "call %x[fn]\n\t"                                                                            \
+            "pop r31\n\tpop r30\n\tpop r27\n\tpop r26\n\tpop r25\n\tpop r24\n\t"                            \
+            "pop r23\n\tpop r22\n\tpop r21\n\tpop r20\n\tpop r19\n\tpop r18\n\t"                            \
+            "pop r0\n\t"                                                                                 \
+            "out __SREG__, r0\n\t"                                                                       \
+            "pop r0\n\t"                                                                                 \
+            "pop r1\n\t"                                                                                 \
+            "reti\n\t"                                                                                   \
+            ".endif\n\t"                                                                                 \
+            :                                                                                            \
+            : [fast] "n"(w2r::encports::fast_port(index) ? 1 : 0),                                      \
+              [flags] "I"(w2r::encports::vport_flags(index)),                                            \
+              [abit] "n"(w2r::encports::a_bit(w2r::encports::fast_leg(index))),                          \
+              [bbit] "n"(w2r::encports::b_bit(w2r::encports::fast_leg(index))),                          \
+              [ain] "I"(w2r::encports::vport_in(index)),                                                 \
+              [bin] "I"(w2r::encports::vport_in(w2r::encports::b_port(w2r::encports::fast_leg(index)))), \
+              [dec] "n"(w2r::cfg::ENC_DECODING[w2r::encports::fast_leg(index)]),                         \
+              [raw] "i"((controller).encoder_raw(w2r::encports::fast_leg(index))),                       \
+              [fn] "i"(&handler));                                                                       \
+    }
+#endif
+
 #undef W2R_FOLD
 
 #endif

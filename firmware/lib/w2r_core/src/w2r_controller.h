@@ -65,6 +65,7 @@ public:
     void encoder_a_edge(uint8_t leg, bool a, bool b) { enc_[leg].a_edge(a, b, cfg::ENC_DECODING[leg] == 1); }
     // 2x decoding, the sense already decided (A != B after A's edge).
     void encoder_a_step(uint8_t leg, bool forward) { enc_[leg].a_step(forward); }
+    volatile uint16_t* encoder_raw(uint8_t leg) { return enc_[leg].raw_address(); }
 
     // Pieces of loop(), for the benchmark and tests.
     void outer_step(uint32_t now_us, const ImuRaw& raw);

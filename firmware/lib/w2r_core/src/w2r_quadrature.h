@@ -91,6 +91,9 @@ public:
         return base_;
     }
     uint16_t errors_locked() const { return errors_; }
+    // Where the interrupt's count lives: the ATmega4809's port handlers in
+    // assembly (firmware/src/w2r_encoder_ports.h) step it there.
+    volatile uint16_t* raw_address() { return &raw_; }
     uint16_t errors(Board& b) const {
         CriticalSection cs(b);
         return errors_;

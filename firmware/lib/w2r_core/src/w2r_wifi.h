@@ -49,7 +49,13 @@ public:
     // bytes: thirteen telemetry frames: 50 ms of them, the ~10 ms a send
     // takes, and the once-a-second announce that makes the next batch wait a
     // period (the announce's 50 ms more)
+#ifndef __AVR_ATmega328P__
     static const uint16_t BATCH_MAX = 13 * 64;
+#else
+    // The proxy has no link (main.cpp); only its cycle benchmark builds one,
+    // to time tee() and the driver, and its 2 KB of RAM take seven frames.
+    static const uint16_t BATCH_MAX = 7 * 64;
+#endif
     // 20 packets/s of ~5 frames, under the module's ~50/s (a packet every
     // ~20 ms): a packet's fixed cost on the AVR (its START_CLIENT_TCP,
     // SEND_DATA_UDP, their replies, and a short last INSERT_DATABUF) is paid
