@@ -18,6 +18,7 @@ void Link::begin(uint8_t cmd, uint8_t nparams) {
     cmd_id_ = cmd;
     cmd_[2] = nparams;
     cmd_len_ = 3;
+    tail_n_ = 0;
 }
 
 void Link::param(const uint8_t* p, uint8_t n) {
@@ -43,8 +44,14 @@ void Link::append(const uint8_t* p, uint8_t n) {
     cmd_[last_len_] = (uint8_t)(cmd_[last_len_] + n);
 }
 
+void Link::tail(uint8_t* p, uint8_t n) {
+    tail_ = p;
+    tail_n_ = n;
+    cmd_[last_len_] = (uint8_t)(cmd_[last_len_] + n);
+}
+
 void Link::start(uint32_t now_us) {
-    cmd_[cmd_len_++] = END;
+    if (tail_n_ == 0) cmd_[cmd_len_++] = END;  // else after the tail (poll())
     phase_ = SEND;
     since_us_ = now_us;
     ok_ = false;
@@ -87,6 +94,11 @@ bool Link::poll(Board& b, uint32_t now_us) {
     b.spi_select(CS_PIN);
     if (phase_ == SEND) {
         b.spi_exchange(cmd_, cmd_len_);  // the command is spent: its bytes come back over it
+        if (tail_n_) {
+            b.spi_exchange(tail_, tail_n_);
+            end_ = END;
+            b.spi_exchange(&end_, 1);
+        }
         b.spi_deselect(CS_PIN);
         phase_ = AWAIT;
         since_us_ = now_us;

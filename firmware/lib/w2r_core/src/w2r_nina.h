@@ -36,17 +36,25 @@ enum : uint8_t {
 };
 const uint8_t WL_CONNECTED = 3;
 
-const uint8_t CMD_MAX = 144;  // the largest command we build (INSERT_DATABUF of 128 bytes, 137 in all)
+// The largest command built in cmd_: the announce's INSERT_DATABUF (its
+// header and the identify frame, 85 bytes); a batch's bytes go as a tail().
+const uint8_t CMD_MAX = 96;
 const uint8_t REPLY_MAX = 72; // parameters of the largest reply we read (GET_DATABUF of 64)
 
 class Link {
 public:
-    Link() : phase_(IDLE), cmd_len_(0), cmd_id_(0), last_len_(0), rep_len_(0), ok_(false), since_us_(0) {}
+    Link()
+        : phase_(IDLE), cmd_len_(0), cmd_id_(0), last_len_(0), tail_(0), tail_n_(0), end_(0), rep_len_(0), ok_(false),
+          since_us_(0) {}
     // Build a command: begin(), then params (8- or 16-bit lengths), then start().
     void begin(uint8_t cmd, uint8_t nparams);
     void param(const uint8_t* p, uint8_t n);
     void param16(const uint8_t* p, uint8_t n);
     void append(const uint8_t* p, uint8_t n);  // more bytes of the last param16
+    // The last param16's last bytes, clocked out from p where they lie (not
+    // copied into the command) and, like the command's, spent: what comes
+    // back lands over them. p must hold them until poll() sent them.
+    void tail(uint8_t* p, uint8_t n);
     void start(uint32_t now_us);
     // One step: the command or the reply transfer when the module is ready.
     // Returns true when a reply has just been read (ok(): well formed).
@@ -70,6 +78,9 @@ private:
     uint8_t cmd_len_;
     uint8_t cmd_id_;  // cmd_[1] until the transfer overwrites the frame
     uint8_t last_len_;  // where the last param16's length byte is
+    uint8_t* tail_;  // tail(): clocked out after cmd_, then end_
+    uint8_t tail_n_;
+    uint8_t end_;
     uint8_t rep_[REPLY_MAX];
     uint8_t rep_len_;
     bool ok_;

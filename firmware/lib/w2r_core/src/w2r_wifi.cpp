@@ -35,11 +35,14 @@ const uint32_t JOIN_TIMEOUT_US = 15000000;
 const uint32_t CHECK_PERIOD_US = 1000000;
 const uint32_t REJOIN_US = 2000000;
 // INSERT_DATABUF bytes per transfer: nina-fw takes up to its 4 KiB SPI
-// buffer in one (WiFiNINA sends a whole write() so); 128 keeps a transfer
-// (~3,200 cycles on the 4809) under the dearest poll, a command's tag
-// check, while each transfer and its reply cost ~1,100 cycles besides the
-// bytes: a 5-frame batch goes in three, not six.
+// buffer in one (WiFiNINA sends a whole write() so). Each transfer and its
+// reply cost ~1,100 cycles on the 4809 besides the bytes, so a 5-frame
+// batch goes in three, not six; a 128-byte one (~4,100 cycles, 256 us) is
+// the dearest poll, a little above a command's tag check (~3,700), and
+// the worst loop() pass with it keeps the 1 kHz tick (bench_avr_cycles.py).
 const uint8_t CHUNK = 128;
+static_assert(9 + Wifi::HDR_BYTES + proto::MAX_FRAME + 1 <= nina::CMD_MAX,
+              "the announce's INSERT_DATABUF (header and identify frame) fits the link's command buffer");
 const char SSID[] = W2R_WIFI_SSID;
 const char PASS[] = W2R_WIFI_PASS;
 const uint16_t PORT = W2R_WIFI_PORT;
@@ -313,6 +316,14 @@ void Wifi::start_packet(uint8_t kind, uint32_t now) {
     step_ = S_BEGIN_PACKET;
 }
 
+// The packet's frames out of the batch: what arrived meanwhile moves down.
+void Wifi::drop_sent() {
+    memmove(batch_, batch_ + sending_, len_ - sending_);
+    len_ = (uint16_t)(len_ - sending_);
+    committed_ = (uint16_t)(committed_ - sending_);
+    sending_ = 0;
+}
+
 void Wifi::take_sender() {
     memcpy(host_ip_, from_ip_, 4);
     memcpy(host_port_, from_port_, 2);
@@ -514,10 +525,20 @@ void Wifi::on_reply(Board& b, uint32_t now) {
         link_.param16(&sock_, 1);
         if (!hdr_sent_) {
             link_.param16(hdr_, HDR_BYTES);
-            link_.append((kind_ ? ident_ : batch_) + sent_pos_, n);
             hdr_sent_ = true;
         } else {
-            link_.param16((kind_ ? ident_ : batch_) + sent_pos_, n);
+            link_.param16(hdr_, 0);  // its length bytes; the data follows
+        }
+        // A batch's bytes go from batch_ itself (link_.tail: a 128-byte copy
+        // into the command was ~1,000 cycles on the 4809, 8 a byte). They
+        // stay put until SEND_DATA_UDP's reply (tee() appends past them) and
+        // are spent by the transfer, so a send that does not finish drops
+        // them (drop_sent). The announce's identify frame is copied: tee()
+        // may replace ident_, and it goes again a second later.
+        if (kind_) {
+            link_.append(ident_ + sent_pos_, n);
+        } else {
+            link_.tail(batch_ + sent_pos_, n);
         }
         link_.start(now);
         sent_pos_ = (uint16_t)(sent_pos_ + n);
@@ -528,12 +549,7 @@ void Wifi::on_reply(Board& b, uint32_t now) {
         if (ok && reply_byte() == 1) ++sent_;
         step_ = S_IDLE;
         if (kind_) return;
-        // What arrived meanwhile moves down to the front.
-        memmove(batch_, batch_ + sending_, len_ - sending_);
-        len_ = (uint16_t)(len_ - sending_);
-        committed_ = (uint16_t)(committed_ - sending_);
-        sending_ = 0;
-        step_ = S_IDLE;
+        drop_sent();
         return;
     case S_AVAIL:
         avail_ = link_.reply_len() >= 4 ? (uint16_t)(link_.reply()[2] | (link_.reply()[3] << 8)) : 0;
@@ -619,6 +635,7 @@ void Wifi::poll(Board& b, bool eeprom_free) {
             on_reply(b, now);
         } else if (link_.busy() && link_.waited(now) > REPLY_TIMEOUT_US) {
             ++resets_;  // the ready line never came: reset the module
+            if (kind_ == 0) drop_sent();  // the transfers spent those bytes
             sending_ = 0;
             restart(b, now);
         }

@@ -142,6 +142,7 @@ private:
     void start_packet(uint8_t kind, uint32_t now);
     void datagram(const uint8_t* d, uint16_t n, uint32_t now);
     void take_sender();
+    void drop_sent();
     void load_mark(Board& b);
     void load_stored(Board& b);
     void persist_step(Board& b, bool eeprom_free);
