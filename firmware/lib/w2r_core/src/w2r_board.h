@@ -117,11 +117,22 @@ protected:
 
 // Interrupts off for the scope of one atomic read. Always inline: -Os kept
 // the constructor and destructor out of line, a call and a return around
-// each virtual call, in the inner tick's read of the encoder counts.
+// each virtual call, in the inner tick's read of the encoder counts. On the
+// real target the board's irq_disable / irq_enable are the core's
+// noInterrupts() / interrupts(), cli and sei: those two instructions here
+// (one cycle each) instead of two virtual calls (~36 cycles a section on
+// the 4809, twice an inner tick); the HIL and the proxy keep the calls.
 class CriticalSection {
 public:
+#if defined(__AVR__) && !defined(__AVR_ATmega328P__)
+    __attribute__((always_inline)) explicit CriticalSection(Board& b) : b_(b) {
+        __asm__ __volatile__("cli" ::: "memory");
+    }
+    __attribute__((always_inline)) ~CriticalSection() { __asm__ __volatile__("sei" ::: "memory"); }
+#else
     __attribute__((always_inline)) explicit CriticalSection(Board& b) : b_(b) { b_.irq_disable(); }
     __attribute__((always_inline)) ~CriticalSection() { b_.irq_enable(); }
+#endif
 
 private:
     CriticalSection(const CriticalSection&);
