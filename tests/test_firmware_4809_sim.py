@@ -105,3 +105,37 @@ def test_the_wifi_link_streams_whole_telemetry_frames_to_the_nina(run):
     # the last packet may carry a frame whose serial bytes are still on the wire
     serial = {f.seq for f in run["frames"] if f.name == "telemetry"}
     assert set(before_last) <= serial, f"frames over WiFi that serial never carried: {sorted(set(before_last) - serial)}"
+
+
+def test_the_port_handlers_count_each_legs_edges_with_their_sense(run):
+    """The 4809's encoder handlers (assembly, w2r_encoder_ports.h): channel
+    A leading B counts up, B leading A down (w2r_quadrature.h), one count per
+    A edge at 2x decoding, for each leg on its own port. The lines are
+    stepped by hand, the motors' edges off, and the counts read back from
+    telemetry (each leg's angle, counts_to_cdeg)."""
+    from w2r.codegen import load_spec
+    model = load_spec(str(ROOT / "gait.yaml"))
+    gray = ((0, 0), (1, 0), (1, 1), (0, 1))
+    ms = F_CPU // 1000
+
+    def angles():
+        run["advance"](20 * ms, edges=False)
+        t = [run["dec"].values(f) for f in run["frames"] if f.name == "telemetry"][-1]
+        return t["front_cdeg"], t["rear_cdeg"]
+
+    for i, leg in enumerate(model.legs):
+        pins = run["legs"][i]
+        per_count = 36000.0 / (leg.counts_per_rev * leg.decoding / 4.0)
+        for sense in (1, -1):
+            before = angles()
+            for _ in range(8):   # two Gray cycles: 4 A edges at 2x decoding, 8 at 4x
+                pins[2] = (pins[2] + sense) & 3
+                pins[0].set_external_state("H" if gray[pins[2]][0] else "L")
+                pins[1].set_external_state("H" if gray[pins[2]][1] else "L")
+                run["advance"](ms, edges=False)
+            after = angles()
+            moved = after[i] - before[i]
+            expect = sense * 8 * leg.decoding / 4.0 * per_count
+            assert abs(moved - expect) <= per_count, \
+                f"{leg.name} leg stepped {'forward' if sense > 0 else 'back'}: {moved} cdeg, not {expect:.0f}"
+            assert after[1 - i] == before[1 - i], f"the {model.legs[1 - i].name} leg moved with the {leg.name}'s lines"
