@@ -423,7 +423,9 @@ PE2, so each port handler decodes one leg: the figure here is the dearer
 one. With 2x decoding a leg whose A and B lines share a port takes its sense
 from one xor of the port byte: both legs here (PORTB), the rear leg there
 (PE2 / PE1); the front leg's (PB1 / PE0) compares two extracted levels, a
-few cycles more, within what the proxy's second leg test costs here. The
+few cycles more, within what the proxy's second leg test costs here. (The
+4809's own handlers are assembly, w2r_encoder_ports.h: their rows above are
+that ELF's, not this C++ handler's.) The
 16x16->32 products are inline MULs (checked against gcc's on this chip:
 W2R mulcheck). Not counted: the receive interrupt (about as dear as the transmit one
 a byte), since the host sends a few bytes per command (and per heartbeat
