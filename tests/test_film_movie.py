@@ -60,8 +60,15 @@ def test_strip_spans_one_revolution_unless_told(rolled, tmp_path):
     times = render_film(str(d / "roll.csv"), MODEL, tmp_path / "strip.png")
     assert len(times) == 8 and "over one revolution" in times.text
     steps = [b - a for a, b in zip(times, times[1:])]
-    period = 0.01     # a telemetry row every 10 ms: each frame takes the first row at or after its instant
-    assert max(steps) - min(steps) <= period + 1e-9
+    # Each frame takes the first row at or after its (evenly spaced) instant,
+    # so it lies less than one row gap after it, and two frames' step differs
+    # from the instants' by less than a gap either way. The gap is the log's
+    # own: rows come every 10 ms, but a pass that runs long (loop() takes
+    # virtual time) moves a frame by a tick, 9 and 11 ms gaps beside it.
+    gap = max(b - a for a, b in zip(t, t[1:]))
+    assert gap <= 0.012, gap
+    assert set(times) <= set(t)
+    assert max(steps) - min(steps) < 2 * gap
     # eight steps make one turn of the body: the frame after the last would be the first pose again
     span = 8 * (sum(steps) / len(steps))
     k0 = t.index(times[0])

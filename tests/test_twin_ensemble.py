@@ -101,7 +101,9 @@ def test_the_bands_lie_within_the_members_and_the_draws_within_their_intervals(r
     speeds = sorted(float(m["speed_m_s"]) for m in members)
     line = next(x for x in a.stdout.splitlines() if x.startswith("speed (m/s)"))
     med, p5, p95, lo, hi = [float(v) for v in line.split()[2:9] if v != "-"]
-    assert lo == pytest.approx(speeds[0], abs=5e-4) and hi == pytest.approx(speeds[-1], abs=5e-4)
+    # printed to 3 decimals: off by at most half of the last digit (0.1185 prints as 0.118)
+    half = 5e-4 + 1e-9
+    assert lo == pytest.approx(speeds[0], abs=half) and hi == pytest.approx(speeds[-1], abs=half)
     assert lo <= p5 <= med <= p95 <= hi
     ok = sum(1 for m in members if m["ok"] == "1")
     assert f"success: {ok}/3 members" in a.stdout
