@@ -767,6 +767,113 @@ def intervals(done, dims, best, inv, loose, delta, floor_u, surf, deterministic=
     return out, len(good), pairs
 
 
+PROFILE_STEP = 1 / 8        # the profile's step along the held value, of the estimate's width (unit or log scale)
+PROFILE_NFEV = 3            # least_squares evaluations (each a Jacobian of the others) per held value
+PROFILE_PAST = 2            # held values walked past the first one whose profile leaves the threshold
+
+
+def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner, timestep_s, fixed=None, done=(),
+            inv=None):
+    """Profile likelihood of each key in keys: the key held at values
+    PROFILE_STEP apart from the best outward, either way to the estimate's
+    ends, the other values re-fitted at each by scipy's least_squares
+    (trust region reflective, in the estimate's bounds) warm-started from
+    the held value before (a continuation along the valley the motor
+    constants trade off in), and the profile the least RMS residual any of
+    its runs reached. A side stops PROFILE_PAST held values after the
+    profile rises over threshold (the fit's noise floor). The interval is
+    where the profile stays within threshold, its ends interpolated
+    linearly in the residual between the last held value inside and the
+    first outside (the estimate's end where it never leaves). Why: the
+    curvature at the best measures the valley's walls there, not how far
+    the valley floor runs at the same residual; the profile walks it.
+    Returns {key: {"interval", "points": [(value, residual)], "runs"}}."""
+    import numpy as np
+    from scipy.optimize import least_squares
+    plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "fixed": fixed or {}, "series": True}
+    u_best = {k: _to_unit(k, best["values"][k], lo, hi) for k, (lo, hi) in dims}
+    out = {}
+    for k, (plo, phi) in dims:
+        if k not in keys:
+            continue
+        others = [(j, (lo, hi)) for j, (lo, hi) in dims if j != k]
+        runs = [0]
+
+        def refit(u_k, x0):
+            cache = {}
+
+            def values_at(x):
+                v = {j: _from_unit(j, x[i], lo, hi) for i, (j, (lo, hi)) in enumerate(others)}
+                v[k] = _from_unit(k, u_k, plo, phi)
+                return v
+
+            def run(xs):
+                todo = [tuple(np.round(x, 12)) for x in xs]
+                new = [x for x in dict.fromkeys(todo) if x not in cache]
+                for x, r in zip(new, runner.map([(spec_text, spec_path, values_at(x), plan) for x in new])):
+                    cache[x] = np.array(r["residual"]["series"])
+                runs[0] += len(new)
+                return [cache[x] for x in todo]
+
+            def jac(x):
+                steps = [POLISH_STEP if x[i] + POLISH_STEP <= 1.0 else -POLISH_STEP for i in range(len(others))]
+                pts = [x.copy() for _ in others]
+                for i, h in enumerate(steps):
+                    pts[i][i] += h
+                f0, *fs = run([x] + pts)
+                return np.stack([(f - f0) / h for f, h in zip(fs, steps)], axis=1)
+
+            # the start: the best of the held value before's re-fit (the
+            # continuation), the curvature's profile trace (the others'
+            # Gauss-Newton optimum with this one held) and the best search
+            # trial at this held value (the valley need not be straight)
+            starts = [np.clip(x, 0.0, 1.0) for x in x0]
+            f0 = run(starts)
+            x0 = starts[min(range(len(starts)), key=lambda i: (float(np.mean(f0[i] ** 2)), i))]
+            if others:
+                least_squares(lambda x: run([x])[0], x0, jac=jac, bounds=(0.0, 1.0),
+                              method="trf", x_scale=1.0, max_nfev=PROFILE_NFEV)
+            x, f = min(cache.items(), key=lambda kv: (float(np.mean(kv[1] ** 2)), kv[0]))
+            return np.array(x), math.sqrt(float(np.mean(f ** 2)))
+
+        x_best = np.array([u_best[j] for j, _ in others])
+        i_k = [j for j, _ in dims].index(k)
+        io = [i for i, (j, _) in enumerate(dims) if j != k]
+
+        def trace(u_k):
+            if inv is None or inv[i_k][i_k] <= 0:
+                return []
+            return [x_best + np.array([inv[i][i_k] for i in io]) / inv[i_k][i_k] * (u_k - u_best[k])]
+
+        def nearest(u_k):
+            near = [d for d in done if abs(_to_unit(k, d["values"][k], plo, phi) - u_k) <= PROFILE_STEP / 2]
+            if not near:
+                return []
+            d = min(near, key=lambda d: (d["residual"]["total"], d["number"]))
+            return [np.array([_to_unit(j, d["values"][j], lo, hi) for j, (lo, hi) in others])]
+        points = [(u_best[k], best["residual"]["total"])]
+        ends = {}
+        for side in (-1, 1):
+            walked, x0, u, out_run = [points[0]], x_best, u_best[k], 0
+            while out_run <= PROFILE_PAST and (u < 1.0 if side > 0 else u > 0.0):
+                u = min(max(u + side * PROFILE_STEP, 0.0), 1.0)
+                x0, r = refit(u, [x0] + trace(u) + nearest(u))
+                walked.append((u, r))
+                out_run = out_run + 1 if r > threshold else 0
+            inside = max(i for i, (_, r) in enumerate(walked) if r <= threshold or i == 0)
+            if inside + 1 < len(walked):
+                # the edge: where the profile crosses threshold between the held values
+                (u0, r0), (u1, r1) = walked[inside], walked[inside + 1]
+                ends[side] = u0 + (u1 - u0) * (threshold - r0) / (r1 - r0) if r1 > r0 and threshold > r0 else u0
+            else:
+                ends[side] = walked[-1][0]
+            points += walked[1:]
+        points.sort()
+        out[k] = {"interval": (_from_unit(k, ends[-1], plo, phi), _from_unit(k, ends[1], plo, phi)),
+                  "points": [(_from_unit(k, u, plo, phi), r) for u, r in points], "runs": runs[0]}
+    return out
+
+
 # ------------------------------------------------------------ fitted.yaml
 
 
@@ -948,7 +1055,7 @@ def plan_stages(spec_text, spec_path, model, ref, dims, trials, seed, runner, ti
     first event a guard on theta_G may move by a sample."""
     motor = [d for d in dims if d[0].startswith("plant.")]
     rest = [d for d in dims if not d[0].startswith("plant.")]
-    whole = [{"ref": ref, "dims": dims, "keys": [k for k, _ in dims], "trials": trials,
+    whole = [{"ref": ref, "dims": dims, "keys": [k for k, _ in dims], "trials": trials, "profile": [k for k, _ in motor],
               "what": f"all {len(dims)} values over the first {ref['end_s']:.2f} s, every channel"}]
     if not motor or not rest or trials < 16:
         return whole
@@ -961,6 +1068,7 @@ def plan_stages(spec_text, spec_path, model, ref, dims, trials, seed, runner, ti
         return whole
     n1 = max(8, int(round(trials * STAGE1_SHARE)))
     return [{"ref": early, "dims": dims, "keys": [k for k, _ in motor], "trials": n1, "polish": (DET_POLISH_SHARE, DET_STARTS),
+             "profile": [k for k, _ in motor],
              "what": f"stage 1: all {len(dims)} values on the legs over {early['t'][0]:.2f}-"
                      f"{early['end_s']:.2f} s, before the IMU noise reaches them; the {len(motor)} motor "
                      "constants taken from here (and any other value it pins down more narrowly than stage 2)"},
@@ -969,7 +1077,8 @@ def plan_stages(spec_text, spec_path, model, ref, dims, trials, seed, runner, ti
                      "motor constants held at stage 1's"}]
 
 
-def fit_stage(spec_text, spec_path, model, ref, dims, trials, seed, n_seeds, runner, timestep, fixed, polish):
+def fit_stage(spec_text, spec_path, model, ref, dims, trials, seed, n_seeds, runner, timestep, fixed, polish,
+              profile_keys=()):
     """One stage: the search, the noise floor, the curvature and the intervals."""
     done = search(spec_text, spec_path, model, ref, dims, trials, seed, runner, timestep,
                   on_trial=_progress(trials), fixed=fixed, polish_share=polish[0], starts=polish[1])
@@ -993,7 +1102,14 @@ def fit_stage(spec_text, spec_path, model, ref, dims, trials, seed, n_seeds, run
     surf = calibrate(done, dims, best, J)
     fitted_iv, n_good, pairs = intervals(done, dims, best, inv.tolist(), loose, delta, last, surf,
                                          deterministic=ref.get("channels") == ("front", "rear"))
-    return {"done": done, "best": best, "floor": floor, "threshold": threshold, "fitted_iv": fitted_iv,
+    # the deterministic stage's trials count within the residual's roughness too (intervals): so does the profile
+    p_thr = math.sqrt(best["residual"]["total"] ** 2 + max(delta, SD_K * surf[1])) \
+        if surf is not None and ref.get("channels") == ("front", "rear") else threshold
+    prof = profile(spec_text, spec_path, ref, dims, best, profile_keys, p_thr, seed, runner, timestep, fixed, done,
+                   inv.tolist())
+    for k, p in prof.items():
+        fitted_iv[k] = (min(fitted_iv[k][0], p["interval"][0]), max(fitted_iv[k][1], p["interval"][1]))
+    return {"profile": prof, "profile_threshold": p_thr, "done": done, "best": best, "floor": floor, "threshold": threshold, "fitted_iv": fitted_iv,
             "n_good": n_good, "pairs": pairs, "loose": loose, "steps": last, "surf": surf, "dims": dims,
             "ref": ref}
 
@@ -1041,7 +1157,8 @@ def run_cli(args, out=None) -> int:
         fixed, results = {}, []
         for st in stages:
             res = fit_stage(spec_text, args.gait, model, st["ref"], st["dims"], st["trials"], args.seed, args.seeds,
-                            runner, timestep, fixed, st.get("polish", (POLISH_SHARE, POLISH_STARTS)))
+                            runner, timestep, fixed, st.get("polish", (POLISH_SHARE, POLISH_STARTS)),
+                            st.get("profile", ()))
             fixed = {**fixed, **res["best"]["values"]}
             results.append((st, res))
     finally:
@@ -1144,6 +1261,11 @@ def report_text(args, model, st, res, first):
     if any(flat):
         lines.append("  not pinned down by this log (a flat direction: the estimate kept): "
                      + ", ".join(k for (k, _), f in zip(dims, flat) if f))
+    for k, p in res.get("profile", {}).items():
+        lines.append(f"  and the profile likelihood of {k} (held at each value, the other {len(dims) - 1} re-fitted by "
+                     f"least_squares, {p['runs']} runs): where it stays within {res['profile_threshold']:.2f} deg, "
+                     f"[{_num(p['interval'][0])}, {_num(p['interval'][1])}]; "
+                     + ", ".join(f"{_num(v)} {r:.2f}" for v, r in p["points"]))
     lines.append(f"correlated pairs (|r| >= 0.5, from the curvature): "
                  + ("; ".join(f"{a} ~ {b} {c:+.2f}" for a, b, c in pairs) if pairs else "none"))
     lines.append(f"{'parameter':28s} {'unit':>7s} {'spec':>9s} {'fitted':>9s} {'interval':>21s} {'estimate before':>21s}")
