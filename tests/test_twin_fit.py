@@ -110,6 +110,10 @@ def test_fit_brings_the_twin_to_the_log_and_writes_a_spec_that_says_where_from(f
         e = entries[key]
         assert e["estimate"][0] == pytest.approx(lo, rel=1e-3) and e["estimate"][1] == pytest.approx(hi, rel=1e-3)
         assert "w2r-design fit of run.csv (sha256 " in e["fitted"] and "segment 2" in e["fitted"]
+    # the motor constant's profile likelihood (held along its estimate, the
+    # CoM re-fitted at each value) stays within the noise floor at the truth
+    prof = re.search(r"profile likelihood of plant\.no_load_rpm .*?\[([\d.e+-]+), ([\d.e+-]+)\];", rep)
+    assert prof and float(prof.group(1)) <= TRUTH["plant.no_load_rpm"] <= float(prof.group(2)), rep
     assert re.search(r"^correlated pairs \(\|r\| >= 0.5, from the curvature\): ", rep, re.M), rep
     g = model.geometry
     assert f"{g.y_G:.4g}" in next(x for x in rep.splitlines() if x.startswith("geometry.com_mm.y"))

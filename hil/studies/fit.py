@@ -42,7 +42,11 @@ trials nearest the best rises by twice their scatter about it (the
 roughness: a guard firing a loop earlier moves the residual more than
 the noise does); and every trial within the noise's spread. A direction
 the log does not pin down keeps its estimate; that is the answer, not a
-failure. The pairs whose correlation in A^-1 is 0.5 or more are reported.
+failure. The motor constants trade off along a long valley (the legs'
+log holds two duty levels), which a curvature at the best does not see
+the length of: each is also profiled (held at values an eighth of its
+estimate apart, the others re-fitted by scipy's least_squares at each),
+and its interval is the wider of that and the above. The pairs whose correlation in A^-1 is 0.5 or more are reported.
 fitted.yaml holds the best values where the spec
 writes them and, in `parameters:`, each fitted estimate's interval
 replaced by its fitted one and a `fitted:` text naming the log (its file
@@ -1188,7 +1192,8 @@ def run_cli(args, out=None) -> int:
         return (f"w2r-design fit of {name} (sha256 {ref['sha256'][:12]}, segment {ref['segment']}, {ref['rows']} rows "
                 f"to {ref['end_s']:.2f} s; {st['what']}): {_num(best['values'][key])}, interval [{_num(lo)}, {_num(hi)}] "
                 f"({res['n_good']} of {len(res['done'])} trials within {res['threshold']:.2f} deg, the noise's spread; "
-                f"the interval from the residual's curvature with all values fitted in that stage free); residual "
+                f"the interval from the residual's curvature with all values fitted in that stage free"
+                + (", or its profile likelihood's where that is wider" if key in res.get("profile", {}) else "") + "); residual "
                 f"{best['residual']['total']:.2f} deg RMS against the spec's values' {base['residual']['total']:.2f}; "
                 f"estimate before the fit [{_num(plo)}, {_num(phi)}]")
     text = write_fitted(spec_text, args.gait, best_values, fitted_iv, dims, note)
