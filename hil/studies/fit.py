@@ -773,7 +773,10 @@ def intervals(done, dims, best, inv, loose, delta, floor_u, surf, deterministic=
 
 PROFILE_STEP = 1 / 8        # the profile's step along the held value, of the estimate's width (unit or log scale)
 PROFILE_NFEV = 3            # least_squares evaluations (each a Jacobian of the others) per held value
-PROFILE_PAST = 2            # held values walked past the first one whose profile leaves the threshold
+# Why this coarse: 1/16 with 8 evaluations made the whole fit 3x as long (60 -> 180 s CPU) and moved the
+# second hidden robot's friction interval by 0.002 N m only (docs/twin.md, Fit): the valley's floor, not the
+# profile's resolution, sets where it ends.
+PROFILE_PAST = 2            # held values over the threshold walked past the first (three in a row end a side)
 
 
 def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner, timestep_s, fixed=None, done=(),
@@ -783,9 +786,11 @@ def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner
     ends, the other values re-fitted at each by scipy's least_squares
     (trust region reflective, in the estimate's bounds) warm-started from
     the held value before (a continuation along the valley the motor
-    constants trade off in), and the profile the least RMS residual any of
-    its runs reached. A side stops PROFILE_PAST held values after the
-    profile rises over threshold (the fit's noise floor). The interval is
+    constants trade off in; each start the best of that, the curvature's
+    profile trace and the best search trial at the held value), and the
+    profile the least RMS residual any of its runs reached. A side stops
+    once PROFILE_PAST + 1 held values in a row lie over threshold (the
+    fit's noise floor: a rough floor may dip back under it). The interval is
     where the profile stays within threshold, its ends interpolated
     linearly in the residual between the last held value inside and the
     first outside (the estimate's end where it never leaves). Why: the
