@@ -716,7 +716,17 @@ def _report(console, args, model, spec_text, dims, scenarios, done, plot, wall):
                           f"{r['revolutions']:.1f} rev  {r['recoveries']} recoveries  fault {r['fault'] or 'none'}")
     key = "cot" if args.objective == "cot" else "speed_m_s"
     per = [r[key] for r in base.result.get("runs") or [] if r[key] is not None]
-    if per:
+    if "success" in best.result:
+        # --robust: the spec's own score is the same quantile over the same
+        # members (its worst member's figure is not: that compared a failed
+        # member's CoT of 72 with a quantile's 6.7 and called it a 91 % gain)
+        what = f"score (quantile {args.quantile:g} over the members): spec "
+        if base.ok:
+            gain = (best.result["worst"] - base.result["worst"]) / abs(base.result["worst"]) * 100
+            console.print(f"{what}{base.result['worst']:.3f} -> tuned {best.result['worst']:.3f} ({gain:+.1f} %)")
+        else:
+            console.print(f"{what}none ({base.result['failed']}) -> tuned {best.result['worst']:.3f}")
+    elif per:
         # the spec's own worst case, even where it failed a scenario
         bw = max(per) if args.objective == "cot" else min(per)
         gain = (best.result["worst"] - bw) / abs(bw) * 100

@@ -160,6 +160,26 @@ def test_a_robust_tune_scores_its_trials_on_one_fixed_ensemble(tmp_path):
     assert verdicts[0] == verdicts[1] and len(verdicts[0]) == 2
 
 
+def test_a_robust_tune_compares_the_spec_s_score_with_the_tuned_one(tmp_path):
+    """The closing line sets the spec's own score (trial 0: the same quantile
+    over the same members) against the best trial's; it once set the spec's
+    worst member's CoT there instead (72 against a quantile's 6.7: "-91 %")."""
+    import re
+
+    from cli_runs import design_run
+    r = design_run("tune", os.path.join(os.path.dirname(HERE), "examples", "robust-roll.yaml"), "--robust", "2", "--quantile", "1",
+                   "--trials", "3", "--workers", "1", "--duration", "6", "--seed", "1", "--min-speed", "0",
+                   "-o", tmp_path / "tuned.yaml")
+    assert r.returncode == 0, r.stderr
+    scores = {int(m.group(1)): float(m.group(2))
+              for m in re.finditer(r"^trial (\d+) \(\d+/3\): worst ([0-9.]+),", r.stdout, re.M)}
+    assert 0 in scores and len(scores) >= 2, r.stdout      # the spec scored, and another trial did
+    spec, tuned = scores[0], min(scores.values())
+    gain = (tuned - spec) / spec * 100
+    assert f"score (quantile 1 over the members): spec {spec:.3f} -> tuned {tuned:.3f} ({gain:+.1f} %)" in r.stdout
+    assert "worst case over the scenarios: spec" not in r.stdout
+
+
 @pytest.mark.parametrize("args, message", [
     (["--robust", "2", "--scenario", "flat"], "--robust N scores the trials on an ensemble, --scenario on scenarios"),
     (["--robust", "2", "--quantile", "0.2"], "--quantile 0.2: give a quantile in [0.5, 1]"),
