@@ -603,7 +603,9 @@ def _print_tables(console, args, dims, base, rank):
     --wide prints the one table of every column at its own width, for a
     file or a wide pager."""
     from rich.table import Table
-    title = f"best trials ({args.objective}, worst case over the scenarios)"
+    over = (f"quantile {args.quantile:g} over the members" if getattr(args, "robust", None) is not None
+            else "worst case over the scenarios")
+    title = f"best trials ({args.objective}, {over})"
     if getattr(args, "wide", False):
         table = Table(title=title)
         for col in _SCORES:

@@ -177,7 +177,8 @@ def test_a_robust_tune_compares_the_spec_s_score_with_the_tuned_one(tmp_path):
     spec, tuned = scores[0], min(scores.values())
     gain = (tuned - spec) / spec * 100
     assert f"score (quantile 1 over the members): spec {spec:.3f} -> tuned {tuned:.3f} ({gain:+.1f} %)" in r.stdout
-    assert "worst case over the scenarios: spec" not in r.stdout
+    assert "worst case over the scenarios" not in r.stdout     # the table's title says the quantile too
+    assert "best trials (cot, quantile 1 over the members)" in r.stdout
 
 
 @pytest.mark.parametrize("args, message", [
