@@ -432,6 +432,19 @@ POLISH_APART = 0.1         # ... distinct: at least this far apart in unit coord
 LOCAL_SIGMA = 0.04         # the local CMA-ES after the polish: its first step, in estimate widths
 
 
+def box_jacobian(run, x):
+    """least_squares' Jacobian of run at x in the unit box: forward
+    differences (backward at an upper bound), every point in one call of
+    run, so a runner takes them in parallel."""
+    import numpy as np
+    steps = [POLISH_STEP if x[j] + POLISH_STEP <= 1.0 else -POLISH_STEP for j in range(len(x))]
+    pts = [x.copy() for _ in steps]
+    for j, h in enumerate(steps):
+        pts[j][j] += h
+    f0, *fs = run([x] + pts)
+    return np.stack([(f - f0) / h for f, h in zip(fs, steps)], axis=1)
+
+
 def _to_unit(k, v, lo, hi):
     if _log_scale(lo, hi):
         return (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo))
@@ -560,13 +573,7 @@ def polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep
             return run([x])[0]
 
         def jac(x):
-            # forward differences into the box (backward at an upper bound)
-            steps = [POLISH_STEP if x[j] + POLISH_STEP <= 1.0 else -POLISH_STEP for j in range(len(dims))]
-            pts = [x.copy() for _ in dims]
-            for j, h in enumerate(steps):
-                pts[j][j] += h
-            f0, *fs = run([x] + pts)
-            return np.stack([(f - f0) / h for f, h in zip(fs, steps)], axis=1)
+            return box_jacobian(run, x)
 
         x0 = np.clip(units(start), 0.0, 1.0)
         try:
@@ -825,12 +832,7 @@ def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner
                 return [cache[x] for x in todo]
 
             def jac(x):
-                steps = [POLISH_STEP if x[i] + POLISH_STEP <= 1.0 else -POLISH_STEP for i in range(len(others))]
-                pts = [x.copy() for _ in others]
-                for i, h in enumerate(steps):
-                    pts[i][i] += h
-                f0, *fs = run([x] + pts)
-                return np.stack([(f - f0) / h for f, h in zip(fs, steps)], axis=1)
+                return box_jacobian(run, x)
 
             # the start: the best of the held value before's re-fit (the
             # continuation), the curvature's profile trace (the others'
