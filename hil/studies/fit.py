@@ -432,6 +432,22 @@ POLISH_APART = 0.1         # ... distinct: at least this far apart in unit coord
 LOCAL_SIGMA = 0.04         # the local CMA-ES after the polish: its first step, in estimate widths
 
 
+def cma_rounds(cma, until, by, dims, done, spec_text, spec_path, plan, runner, on_trial):
+    """Trials from CMA-ES generations until done holds `until`; a last,
+    partial generation is run but not told (cmaes takes whole ones)."""
+    while len(done) < until:
+        n = min(cma.population_size, until - len(done))
+        xs = [cma.ask() for _ in range(cma.population_size)]
+        vals = [{k: _from_unit(k, x[j], lo, hi) for j, (k, (lo, hi)) in enumerate(dims)} for x in xs[:n]]
+        results = runner.map([(spec_text, spec_path, v, plan) for v in vals])
+        for r in results:
+            done.append({"number": len(done), "by": by, **r})
+            if on_trial:
+                on_trial(done)
+        if n == cma.population_size:
+            cma.tell([(x, r["residual"]["total"]) for x, r in zip(xs, results)])
+
+
 def box_jacobian(run, x):
     """least_squares' Jacobian of run at x in the unit box: forward
     differences (backward at an upper bound), every point in one call of
@@ -498,17 +514,7 @@ def search(spec_text, spec_path, model, ref, dims, trials, seed, runner, timeste
     start = min(done, key=lambda d: (d["residual"]["total"], d["number"]))
     mean = np.array([_to_unit(k, start["values"][k], lo, hi) for k, (lo, hi) in dims])
     cma = CMA(mean=mean, sigma=CMA_SIGMA, bounds=np.array([[0.0, 1.0]] * len(dims)), seed=seed)
-    while len(done) < trials - n_polish:
-        n = min(cma.population_size, trials - n_polish - len(done))
-        xs = [cma.ask() for _ in range(cma.population_size)]
-        vals = [{k: _from_unit(k, x[j], lo, hi) for j, (k, (lo, hi)) in enumerate(dims)} for x in xs[:n]]
-        results = runner.map([(spec_text, spec_path, v, plan) for v in vals])
-        for r in results:
-            done.append({"number": len(done), "by": "CMA-ES", **r})
-            if on_trial:
-                on_trial(done)
-        if n == cma.population_size:
-            cma.tell([(x, r["residual"]["total"]) for x, r in zip(xs, results)])
+    cma_rounds(cma, trials - n_polish, "CMA-ES", dims, done, spec_text, spec_path, plan, runner, on_trial)
     if n_polish:
         polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep_s, on_trial, fixed, starts)
     return done
@@ -590,17 +596,7 @@ def polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep
         plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "fixed": fixed or {}}
         cma = CMA(mean=np.clip(units(best), 0.0, 1.0), sigma=LOCAL_SIGMA,
                   bounds=np.array([[0.0, 1.0]] * len(dims)), seed=seed + 1)
-        while len(done) < trials:
-            n = min(cma.population_size, trials - len(done))
-            xs = [cma.ask() for _ in range(cma.population_size)]
-            vals = [{k: _from_unit(k, x[j], lo, hi) for j, (k, (lo, hi)) in enumerate(dims)} for x in xs[:n]]
-            results = runner.map([(spec_text, spec_path, v, plan) for v in vals])
-            for r in results:
-                done.append({"number": len(done), "by": "local CMA-ES", **r})
-                if on_trial:
-                    on_trial(done)
-            if n == cma.population_size:
-                cma.tell([(x, r["residual"]["total"]) for x, r in zip(xs, results)])
+        cma_rounds(cma, trials, "local CMA-ES", dims, done, spec_text, spec_path, plan, runner, on_trial)
 
 
 def noise_floor(spec_text, spec_path, ref, values, seed, n_seeds, runner, timestep_s, fixed=None):
