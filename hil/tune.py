@@ -42,7 +42,6 @@ from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Optional
 
-OBJECTIVES = ("cot", "speed")
 # Flat ground, a slippery floor, the paper's kind of obstacle (a low step)
 # and another IMU noise draw: what a gait tuned in the twin must survive.
 DEFAULT_SCENARIOS = ("flat", "friction=0.6", "step=3@0.5", "noise=2")
@@ -57,7 +56,7 @@ MODE_AT_S = 0.1
 
 
 
-from .studies import runner as runner_mod
+from .studies import outcome, runner as runner_mod
 
 
 # one class for the tuner's and the runner's user errors (--scheduler ...)
@@ -253,12 +252,13 @@ def trial_task(spec_text, spec_name, values, scenarios, gait, duration_s, object
     with _LOCK:
         path, model = _spec_here(spec_text, spec_name)
         runs = [run_scenario(path, model, values, sc, gait, duration_s) for sc in scenarios]
-    reasons = [f"{r['scenario']}: {why}" for r in runs for why in [judge(r, gait, min_speed)] if why]
-    key = "cot" if objective == "cot" else "speed_m_s"
+    key = outcome.objective_key(objective)
+    reasons = [f"{r['scenario']}: {why}" for r in runs
+               for why in [judge(r, gait, min_speed) or (None if r[key] is not None else f"no {key}")] if why]
     per = [r[key] for r in runs]
     out = {"values": values, "runs": runs, "failed": "; ".join(reasons) or None}
     if not reasons:
-        out["worst"] = max(per) if objective == "cot" else min(per)
+        out["worst"] = max(per) if outcome.minimises(objective) else min(per)
         out["mean"] = sum(per) / len(per)
     return out
 
@@ -314,7 +314,7 @@ def search(spec_path, dims, scenarios, gait, objective, trials, seed, runner, du
     # matters with how far); the plain TPE models each alone.
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=min(20, max(5, trials // 10)),
                                          multivariate=True)
-    study = optuna.create_study(direction="minimize" if objective == "cot" else "maximize", sampler=sampler)
+    study = optuna.create_study(direction="minimize" if outcome.minimises(objective) else "maximize", sampler=sampler)
     study.enqueue_trial({d.name: d.default for d in dims})
     done: list = []
     while len(done) < trials:
@@ -356,7 +356,7 @@ def _penalty(result, objective) -> float:
     else:
         n_bad = len(result["failed"].split("; ")) if runs else 10
     progress = sum(max(0.0, min(r["distance_m"], 10.0)) for r in runs) / len(runs) if runs else 0.0
-    if objective == "cot":
+    if outcome.minimises(objective):
         return 1000.0 * (1 + n_bad) - 10.0 * progress
     return -(1.0 + n_bad) + 0.01 * progress
 
@@ -365,7 +365,7 @@ def best_of(done, objective):
     ok = [t for t in done if t.ok]
     if not ok:
         return None
-    return (min if objective == "cot" else max)(ok, key=lambda t: t.result["worst"])
+    return (min if outcome.minimises(objective) else max)(ok, key=lambda t: t.result["worst"])
 
 
 # ------------------------------------------------------------ tuned.yaml
@@ -402,9 +402,10 @@ def add_arguments(t):
     """The `w2r-design tune` arguments (on an argparse subparser)."""
     t.add_argument("spec", help="gait.yaml with a tunables: section")
     t.add_argument("--gait", default="roll", choices=("roll", "walk"), help="gait to tune (default roll)")
-    t.add_argument("--objective", default="cot", choices=OBJECTIVES,
-                   help="cot: lowest worst-case eq. (4)-(5) cost of transport; speed: highest worst-case speed "
-                        "(default %(default)s)")
+    t.add_argument("--objective", default="cot", choices=tuple(outcome.OBJECTIVES),
+                   help="cot: lowest worst-case eq. (4)-(5) cost of transport; cot_power: lowest worst-case "
+                        "cost of transport from the twin's modelled electrical power; speed: highest worst-case "
+                        "speed (default %(default)s)")
     t.add_argument("--trials", type=int, default=200, help="number of trials (default %(default)s; trial 0 is the spec)")
     t.add_argument("--seed", type=int, default=1, help="sampler seed (unitless; default %(default)s)")
     t.add_argument("-o", "--output", required=True, metavar="TUNED.yaml", help="the tuned spec to write")
@@ -529,7 +530,7 @@ def run_cli(args, out=None) -> int:
         runner = runner_mod.make(robust_trial_task, workers, args.scheduler)
     else:
         runner = LocalRunner() if (workers == 1 and not args.scheduler) else DaskRunner(workers, args.scheduler)
-    sense = "lower" if args.objective == "cot" else "higher"
+    sense = "lower" if outcome.minimises(args.objective) else "higher"
     if args.robust is not None:
         over = f"quantile {args.quantile:g} over {source}"
     else:
@@ -554,7 +555,7 @@ def _fmt(v):
 def _run_with_progress(console, args, dims, scenarios, runner):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     state = {"best": None}
-    better = (lambda a, b: a < b) if args.objective == "cot" else (lambda a, b: a > b)
+    better = (lambda a, b: a < b) if outcome.minimises(args.objective) else (lambda a, b: a > b)
     progress = Progress(TextColumn("trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                         TextColumn("{task.description}"), console=console, transient=False,
                         disable=not console.is_terminal)
@@ -679,7 +680,7 @@ def _report(console, args, model, spec_text, dims, scenarios, done, plot, wall):
     for line in failure_summary(done):
         console.print(line)
     key = "worst"
-    rank = sorted(ok, key=lambda t: t.result[key], reverse=args.objective == "speed")[:max(1, args.top)]
+    rank = sorted(ok, key=lambda t: t.result[key], reverse=not outcome.minimises(args.objective))[:max(1, args.top)]
     if rank:
         _print_tables(console, args, dims, base, rank)
     bf = base.flat()
@@ -716,7 +717,7 @@ def _report(console, args, model, spec_text, dims, scenarios, done, plot, wall):
         for r in best.result["runs"]:
             console.print(f"  {r['scenario']:<16} {r['speed_m_s']:.3f} m/s  CoT {_fmt(r['cot'])}  "
                           f"{r['revolutions']:.1f} rev  {r['recoveries']} recoveries  fault {r['fault'] or 'none'}")
-    key = "cot" if args.objective == "cot" else "speed_m_s"
+    key = outcome.objective_key(args.objective)
     per = [r[key] for r in base.result.get("runs") or [] if r[key] is not None]
     if "success" in best.result:
         # --robust: the spec's own score is the same quantile over the same
@@ -730,7 +731,7 @@ def _report(console, args, model, spec_text, dims, scenarios, done, plot, wall):
             console.print(f"{what}none ({base.result['failed']}) -> tuned {best.result['worst']:.3f}")
     elif per:
         # the spec's own worst case, even where it failed a scenario
-        bw = max(per) if args.objective == "cot" else min(per)
+        bw = max(per) if outcome.minimises(args.objective) else min(per)
         gain = (best.result["worst"] - bw) / abs(bw) * 100
         console.print(f"worst case over the scenarios: spec {bw:.3f} -> tuned {best.result['worst']:.3f} ({gain:+.1f} %)"
                       + ("" if base.ok else " (the spec's values fail: " + base.result["failed"] + ")"))
@@ -801,11 +802,12 @@ def tune_figure(done, objective, base, best):
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
     ok = [t for t in done if t.ok]
     bad = [t for t in done if not t.ok]
-    label = "worst-case CoT (eq. 4-5)" if objective == "cot" else "worst-case speed, m/s"
+    label = {"cot": "worst-case CoT (eq. 4-5)", "cot_power": "worst-case CoT from power",
+             "speed": "worst-case speed, m/s"}[objective]
     a.plot([t.number for t in ok], [t.result["worst"] for t in ok], "o", ms=3, label="trial")
     run_best, xs, ys = None, [], []
     for t in done:
-        if t.ok and (run_best is None or (t.result["worst"] < run_best if objective == "cot" else t.result["worst"] > run_best)):
+        if t.ok and (run_best is None or (t.result["worst"] < run_best if outcome.minimises(objective) else t.result["worst"] > run_best)):
             run_best = t.result["worst"]
         if run_best is not None:
             xs.append(t.number)
@@ -819,16 +821,17 @@ def tune_figure(done, objective, base, best):
     a.set_ylabel(label)
     a.legend(fontsize=8)
     a.set_title("objective per trial")
+    ck = "cot_power" if objective == "cot_power" else "cot"
     sp = [t.flat().get("speed_m_s") for t in ok]
-    ct = [t.flat().get("cot") for t in ok]
+    ct = [t.flat().get(ck) for t in ok]
     b.plot(sp, ct, "o", ms=3, label="successful trials (flat)")
     for t, mark, name in ((base, "s", "spec (trial 0)" + ("" if base.ok else ", failed")),
                           (best, "*", f"best (trial {best.number})")):
         f = t.flat()
-        if f.get("cot") is not None:
-            b.plot([f["speed_m_s"]], [f["cot"]], mark, ms=10, label=name)
+        if f.get(ck) is not None:
+            b.plot([f["speed_m_s"]], [f[ck]], mark, ms=10, label=name)
     b.set_xlabel("speed on flat ground, m/s")
-    b.set_ylabel("CoT on flat ground (eq. 4-5)")
+    b.set_ylabel("CoT from power on flat ground" if ck == "cot_power" else "CoT on flat ground (eq. 4-5)")
     b.set_yscale("log")
     plain = _plain_log_formatter()
     b.yaxis.set_major_formatter(plain())

@@ -181,6 +181,30 @@ def test_a_robust_tune_compares_the_spec_s_score_with_the_tuned_one(tmp_path):
     assert "best trials (cot, quantile 1 over the members)" in r.stdout
 
 
+def test_a_robust_tune_on_the_cot_from_power_scores_the_members_power_figure(tmp_path):
+    """--objective cot_power: trial 0 (the spec) scores the worst member's
+    CoT from modelled power, the figure `w2r-hil run --ensemble` gives the
+    same members (the issue's acceptance figure; eq. (4)'s is another)."""
+    import re
+
+    from cli_runs import design_run
+    spec = os.path.join(os.path.dirname(HERE), "examples", "robust-roll.yaml")
+    r = design_run("tune", spec, "--objective", "cot_power", "--robust", "2", "--quantile", "1", "--trials", "2",
+                   "--workers", "1", "--duration", "6", "--seed", "1", "--min-speed", "0", "-o", tmp_path / "tuned.yaml")
+    assert r.returncode == 0, r.stderr
+    spec_score = float(re.search(r"^trial 0 \(\d+/2\): worst ([0-9.]+),", r.stdout, re.M).group(1))
+    assert "best trials (cot_power, quantile 1 over the members)" in r.stdout
+    e = hil_run("--physics", "--gait", spec, "--mode", "roll@0.1", "--ensemble", "2", "--seed", "1", "--duration", "6",
+                "--workers", "1", "--csv", tmp_path / "m.csv")
+    assert e.returncode == 0, e.stderr
+    rows = list(csv.DictReader(open(tmp_path / "m.csv")))
+    assert all(row["ok"] == "1" for row in rows), rows     # so the worst is a member's figure, not a failure
+    power = [float(row["cot_power"]) for row in rows]
+    eq4 = [float(row["cot"]) for row in rows]
+    assert spec_score == pytest.approx(max(power), rel=1e-3)
+    assert spec_score != pytest.approx(max(eq4), rel=0.1)
+
+
 @pytest.mark.parametrize("args, message", [
     (["--robust", "2", "--scenario", "flat"], "--robust N scores the trials on an ensemble, --scenario on scenarios"),
     (["--robust", "2", "--quantile", "0.2"], "--quantile 0.2: give a quantile in [0.5, 1]"),

@@ -32,6 +32,7 @@ import random
 import tempfile
 import threading
 
+from . import outcome
 from .runner import StudyError
 
 # Parameters of the replay HIL's leg plant only: the twin's legs are MuJoCo
@@ -245,11 +246,11 @@ def robust_trial_task(spec_text, spec_name, values, plan, gait, duration_s, obje
         r["scenario"] = f"member {m['i']}"
         r["ok"] = r["ok"] and r["speed_m_s"] >= min_speed
         runs.append(r)
-    key = "cot" if objective == "cot" else "speed_m_s"
-    bad = math.inf if objective == "cot" else -math.inf
+    key = outcome.objective_key(objective)
+    bad = math.inf if outcome.minimises(objective) else -math.inf
     per = [r[key] if r["ok"] and r[key] is not None else bad for r in runs]
     q = plan["quantile"]
-    score = percentile(per, 100.0 * q if objective == "cot" else 100.0 * (1.0 - q))
+    score = percentile(per, 100.0 * q if outcome.minimises(objective) else 100.0 * (1.0 - q))
     ok = sum(1 for r in runs if r["ok"])
     out = {"values": values, "runs": runs, "failed": None, "success": ok / len(runs)}
     if not math.isfinite(score):

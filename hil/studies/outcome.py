@@ -46,3 +46,20 @@ def run_figures(result, model) -> dict:
             "cot": r.get("cost_of_transport"), "cot_power": r.get("cost_of_transport_from_power"),
             "energy_j": r.get("energy_total_j", 0.0), "recoveries": rec, "start_kicks": start_kick,
             "fault": fault, "final_x_m": final_x}
+
+
+# What a tune can minimise or maximise, and the run figure it reads:
+# eq. (4)-(5)'s cost of transport (the paper's, from duty and leg rate), the
+# cost of transport from the twin's modelled electrical power (issue 25's
+# acceptance figure; None without a power_w column), or the speed.
+OBJECTIVES = {"cot": "cot", "cot_power": "cot_power", "speed": "speed_m_s"}
+
+
+def objective_key(objective: str) -> str:
+    """The run_figures key an objective reads."""
+    return OBJECTIVES[objective]
+
+
+def minimises(objective: str) -> bool:
+    """True for the costs of transport (lower is better), False for speed."""
+    return objective != "speed"
