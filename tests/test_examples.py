@@ -15,7 +15,8 @@ SPECS = sorted(f for f in os.listdir(EX) if f.endswith(".yaml"))
 
 def test_the_readme_lists_every_example():
     readme = open(os.path.join(EX, "README.md"), encoding="utf-8").read()
-    assert SPECS == ["heavy.yaml", "robust-roll-tuned.yaml", "robust-roll.yaml", "untethered.yaml", "walking.yaml"]
+    assert SPECS == ["heavy.yaml", "robust-roll-back-tuned.yaml", "robust-roll-back.yaml", "robust-roll-tuned.yaml",
+                     "robust-roll.yaml", "untethered.yaml", "walking.yaml"]
     for name in SPECS + ["../gait.yaml"]:
         assert f"[`{name}`]({name})" in readme, name
     for name in SPECS:
@@ -51,3 +52,19 @@ def test_heavy_robot_rolls_with_its_own_gait(tmp_path):
     revs = float(re.search(r"(\d+\.\d+) revolutions", r.stdout).group(1))
     assert revs >= 3, r.stdout
     assert "# robot: walk2roll-heavy\n" in out.read_text()       # the log says which robot
+
+
+def test_the_state_over_the_back_rolls_on_a_member_robust_roll_loses(tmp_path):
+    """robust-roll-back.yaml's S4 (the rear leg past nominal over the back):
+    seed 1's member 2 (CoM 4.8 mm forward, 8.9 mm up) stops on its back with
+    robust-roll.yaml's S1 and needs a recovery; with S4 it rolls on, and so
+    do members 0 and 1 with either spec."""
+    import csv
+    ok = {}
+    for name in ("robust-roll.yaml", "robust-roll-back.yaml"):
+        out = tmp_path / f"{name}.csv"
+        r = hil_run("--physics", "--gait", os.path.join(EX, name), "--mode", "roll@0.1", "--ensemble", "3",
+                    "--seed", "1", "--duration", "8", "--workers", "1", "--csv", out, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        ok[name] = [row["ok"] for row in csv.DictReader(open(out))]
+    assert ok == {"robust-roll.yaml": ["1", "1", "0"], "robust-roll-back.yaml": ["1", "1", "1"]}
