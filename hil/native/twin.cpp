@@ -193,7 +193,12 @@ int name_id(int type, const char* name, const char* what) {
     return id;
 }
 
-void sense() {
+// t_state: the time of the state the sensors were evaluated at. mj_step
+// evaluates them in its forward pass, before it integrates, so after a step
+// they describe the state one step back: labelled with the step's end time
+// they would lag the body by one physics step more than the chain's delay
+// (1 ms or 0.25 ms: the time step would move the IMU's timing).
+void sense(double t_state) {
     // Sensors in the imu site's frame = body axes (x forward, y left, z up).
     const double* acc = T.d->sensordata + T.acc_adr;
     const double* gyr = T.d->sensordata + T.gyro_adr;
@@ -207,7 +212,7 @@ void sense() {
         T.imu.sample[i] = a / T.cfg.gravity_mps2;
         T.imu.sample[3 + i] = g * RAD2DEG;
     }
-    T.imu.push(W.world * 1e-6);
+    T.imu.push(t_state);
 }
 
 // The supply under load: V = V_oc - R_int I_bat, with each leg's current
@@ -350,7 +355,7 @@ void twin_step(uint64_t t, bool inputs_changed) {
         W.in_fw = false;
         longjmp(W.escape, 1);
     }
-    sense();
+    sense(t * 1e-6 - T.h_s);
     for (int i = 0; i < HIL_LEGS; ++i) {
         LegPlant& leg = W.legs[i];
         leg.angle = T.d->qpos[T.q_hinge[i]];
@@ -477,7 +482,7 @@ int hil_twin_init(const char* xml, const HilTwinConfig* cfg) {
     }
     mj_forward(T.m, T.d);
     T.imu.clear();
-    sense();
+    sense(W.world * 1e-6);
     T.imu.accel_sigma = T.cfg.accel_noise_g;
     T.imu.gyro_sigma = T.cfg.gyro_noise_dps;
     T.imu.rng.seed(T.cfg.noise_seed);
