@@ -43,51 +43,48 @@ struct Rng {
 
 class TwinImu : public ImuSource {
 public:
-    // The chip's view of the body, plus its offsets and noise; each sensor
-    // sees the body as it was its chain's group delay ago (the physics
-    // steps' history, linear in between; no delay: the last step's, held).
-    bool at(double ts, double out[6]) const override {
-        double v[6];
-        view(ts - accel_delay, 0, v);
-        view(ts - gyro_delay, 3, v);
+    // The chip's view of the body, plus its offsets and noise. Each sensor's
+    // chain (the accelerometer's anti-aliasing filter, the gyroscope's
+    // low-pass) is a first-order low-pass whose time constant is the chain's
+    // group delay at the body's rates (a few Hz, far under its corner). A
+    // filter, not a pure delay: a contact impulse lasts one physics step and
+    // its height goes as 1 / step, so point samples of a delayed copy read
+    // it by the step's luck (1 / 0.5 / 0.25 ms moved the rolling speed -6 %
+    // and -3 % per halving); the filter integrates it as the chip's does
+    // and the figures no longer depend on the step. Between physics steps
+    // the last one's output is held.
+    bool at(double, double out[6]) const override {
         for (int i = 0; i < 3; ++i) {
-            out[i] = v[i] + accel_bias[i] + (accel_sigma > 0 ? accel_sigma * rng.normal() : 0.0);
-            out[3 + i] = v[3 + i] + gyro_bias[i] + (gyro_sigma > 0 ? gyro_sigma * rng.normal() : 0.0);
+            out[i] = y[i] + accel_bias[i] + (accel_sigma > 0 ? accel_sigma * rng.normal() : 0.0);
+            out[3 + i] = y[3 + i] + gyro_bias[i] + (gyro_sigma > 0 ? gyro_sigma * rng.normal() : 0.0);
         }
         return true;
     }
-    // A physics step's sample (sense()): the newest of the history.
+    // A physics step's sample (sense()) at time t: the filters step on,
+    // exactly for an input held over the step.
     void push(double t) {
-        head = (head + 1) % RING;
-        rt[head] = t;
-        for (int i = 0; i < 6; ++i) rs[head][i] = sample[i];
-        if (count < RING) ++count;
+        for (int i = 0; i < 6; ++i) {
+            const double tau = i < 3 ? accel_delay : gyro_delay;
+            if (!primed || !(tau > 0)) {
+                y[i] = sample[i];
+            } else {
+                y[i] += (sample[i] - y[i]) * -expm1(-(t - t_last) / tau);
+            }
+        }
+        t_last = t;
+        primed = true;
     }
-    void clear() { head = count = 0; }
+    void clear() { primed = false; }
     double sample[6] = {0, 0, 0, 0, 0, 0};
     double accel_sigma = 0.0, gyro_sigma = 0.0;
     double accel_bias[3] = {0, 0, 0}, gyro_bias[3] = {0, 0, 0};
-    double accel_delay = 0.0, gyro_delay = 0.0;
+    double accel_delay = 0.0, gyro_delay = 0.0;  // s: the filters' time constants
     mutable Rng rng;
-    static const int RING = 512;  // physics steps kept: 0.5 s at 1 ms (hil_twin_init checks the delays)
 
 private:
-    void view(double t, int off, double v[6]) const {
-        int k = head;
-        if (off == 0 ? accel_delay > 0 : gyro_delay > 0) {
-            for (int n = 1; n < count && rt[k] > t; ++n) k = (k + RING - 1) % RING;
-            const int next = (k + 1) % RING;
-            if (rt[k] < t && k != head) {
-                const double w = (t - rt[k]) / (rt[next] - rt[k]);
-                for (int i = off; i < off + 3; ++i) v[i] = rs[k][i] + w * (rs[next][i] - rs[k][i]);
-                return;
-            }
-        }
-        for (int i = off; i < off + 3; ++i) v[i] = count ? rs[k][i] : sample[i];
-    }
-    double rt[RING] = {0};
-    double rs[RING][6] = {{0}};
-    int head = 0, count = 0;
+    double y[6] = {0, 0, 0, 0, 0, 0};
+    double t_last = 0.0;
+    bool primed = false;
 };
 
 // Gearbox play (backlash) of one leg. The encoder sits on the motor shaft
@@ -193,11 +190,9 @@ int name_id(int type, const char* name, const char* what) {
     return id;
 }
 
-// t_state: the time of the state the sensors were evaluated at. mj_step
-// evaluates them in its forward pass, before it integrates, so after a step
-// they describe the state one step back: labelled with the step's end time
-// they would lag the body by one physics step more than the chain's delay
-// (1 ms or 0.25 ms: the time step would move the IMU's timing).
+// t_state: the time of the state the sensors describe. mj_step evaluates
+// them in its forward pass, before it integrates: after a step they are the
+// state one step back.
 void sense(double t_state) {
     // Sensors in the imu site's frame = body axes (x forward, y left, z up).
     const double* acc = T.d->sensordata + T.acc_adr;
@@ -492,11 +487,9 @@ int hil_twin_init(const char* xml, const HilTwinConfig* cfg) {
     }
     T.imu.accel_delay = T.cfg.accel_delay_s;
     T.imu.gyro_delay = T.cfg.gyro_delay_s;
-    const double keep_s = (TwinImu::RING - 2) * T.h_s;
-    if (!(T.cfg.accel_delay_s >= 0 && T.cfg.accel_delay_s <= keep_s && T.cfg.gyro_delay_s >= 0 &&
-          T.cfg.gyro_delay_s <= keep_s) || !(T.cfg.backlash_rad >= 0) || !(T.cfg.battery_internal_ohm >= 0)) {
-        fail("the IMU delays must lie in [0, %.3g] s at this time step, backlash and battery resistance "
-             "not below 0", keep_s);
+    if (!(T.cfg.accel_delay_s >= 0 && T.cfg.gyro_delay_s >= 0) || !(T.cfg.backlash_rad >= 0) ||
+        !(T.cfg.battery_internal_ohm >= 0)) {
+        fail("the IMU delays, backlash and battery resistance must not be below 0");
         T.free();
         return -1;
     }
