@@ -117,9 +117,10 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     }
 }
 
+// last_err_ is not cleared: configure() uses it only while primed (the
+// bumpless shift), and update(), which primes, sets it every call.
 void Pid::reset() {
     i_q20_ = 0;
-    last_err_ = 0;
     out_ = 0;
     primed_ = false;
 }
@@ -132,8 +133,9 @@ int16_t Pid::update(int32_t target_counts, int32_t measured) {
     }
     if (!primed_) {
         prev_meas_ = measured;  // no derivative kick on the first tick
+        // An empty window: the ring's slot d_idx_ may stay where it is, all
+        // of them are 0.
         d_sum_ = 0;
-        d_idx_ = 0;
         for (uint8_t i = 0; i < d_n_; ++i) d_hist_[i] = 0;
         primed_ = true;
     }
