@@ -2,6 +2,10 @@
 // beyond the spec's tolerance; the integral does not wind up under
 // saturation; gain changes are bumpless; the deadband idles a leg near its
 // target with the integral held.
+#include <string.h>
+
+#include <new>
+
 #include "check.h"
 #include "w2r_config.h"
 #include "w2r_estimator.h"  // round_to_i32, for the reference
@@ -269,21 +273,33 @@ static void derivative_on_measurement_and_bumpless() {
     CHECK(after - before >= -1 && after - before <= 1);
 }
 
-// Before configure() a Pid is a motor off: no gains, no limit, no output,
-// a one-tick window and no band, whatever is asked of it.
+// Before configure() a Pid is a motor off: no gains, no limit, no output
+// and no band, whatever is asked of it, reset included. Its window reads 0:
+// the Pid is all zero until configure() (w2r_pid.h), which sets 1 or more;
+// the Controller configures each leg's Pid when it is built, so the link
+// never reads the 0 back. A local one (not zeroed static storage) too:
+// filled with garbage first, then built in it.
 static void unconfigured_is_off() {
-    Pid pid;
+    alignas(Pid) unsigned char raw[sizeof(Pid)];
+    memset(raw, 0xA5, sizeof raw);
+    Pid& pid = *new (raw) Pid;
     CHECK_EQ(pid.last_output(), 0);
     CHECK_EQ(pid.integral_q20(), 0);
     CHECK_EQ(pid.output_limit(), 0);
     CHECK_EQ(pid.kp_q12(), 0);
     CHECK_EQ(pid.ki_q20(), 0);
     CHECK_EQ(pid.kd_q12(), 0);
-    CHECK_EQ(pid.d_window(), 1);
+    CHECK_EQ(pid.d_window(), 0);
     CHECK_EQ(pid.deadband_counts(), 0);
     CHECK_EQ(pid.update(3000, 0), 0);
     CHECK_EQ(pid.update(-3000, 100), 0);
     CHECK_EQ(pid.integral_q20(), 0);
+    pid.reset();
+    CHECK_EQ(pid.update(3000, -5000), 0);
+    CHECK_EQ(pid.update(-3000, 5000), 0);
+    CHECK_EQ(pid.last_output(), 0);
+    CHECK_EQ(pid.integral_q20(), 0);
+    CHECK_EQ(pid.d_window(), 0);
 }
 
 // Native gains are the nearest count: 0.6 of one is one, 0.4 is none.
@@ -751,7 +767,7 @@ static void any_call_order_matches_reference() {
         for (int code = 0; code < n; ++code) {
             Pid pid;
             RefPid ref;
-            uint8_t window = 1;  // before any configure: a one-tick window
+            uint8_t window = 0;  // before any configure (unconfigured_is_off says why)
             int16_t last = 0;
             bool ok = readback_matches(pid, ref, window, last);
             int c = code;

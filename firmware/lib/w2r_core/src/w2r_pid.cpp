@@ -1,7 +1,6 @@
 #include "w2r_pid.h"
 
 #include "w2r_estimator.h"  // round_to_i32
-#include "w2r_params.h"     // Params::to_native
 #include "w2r_units.h"      // mul_su
 
 namespace w2r {
@@ -18,10 +17,12 @@ const int32_t MEAS_CAP = 1L << 24;
 
 int32_t clamp32(int32_t v, int32_t lo, int32_t hi) { return v < lo ? lo : v > hi ? hi : v; }
 
-int32_t native(float v) {
-    if (!(v > 0)) return 0;  // also NaN
-    int32_t k = round_to_i32(v);
-    return k > K_CAP ? K_CAP : k;
+// v to the nearest integer, at most cap; 0 (then at most cap) for v <= 0
+// or NaN. Every float of configure() goes through this one: gains, output
+// and integral limits, deadband.
+int32_t native(float v, int32_t cap) {
+    int32_t k = v > 0 ? round_to_i32(v) : 0;
+    return k > cap ? cap : k;
 }
 
 int16_t cap_for(int32_t k, int32_t term_cap) {
@@ -52,24 +53,19 @@ __attribute__((always_inline)) inline int32_t mul_gain(const Pid::Gain& k, int16
 }
 }  // namespace
 
-Pid::Pid()
-    : i_q20_(0), i_lim_q20_(0), db_(0), db_span_(0),
-      prev_meas_(0), d_sum_(0), d_n_(1), d_idx_(0), primed_(false), lim_q12_(0), sat_q12_(-2048), e_cap_p_((int16_t)ERR_CAP), e_cap_i_((int16_t)ERR_CAP),
-      d_cap_((int16_t)ERR_CAP), last_err_(0), out_lim_(0), out_(0), neg_i_lim_q20_(0), neg_lim_q12_(0),
-      neg_sat_q12_(2048) {
-    kp_.set(0);
-    ki_.set(0);
-    kd_.set(0);
-    for (uint8_t i = 0; i < cfg::PID_D_WINDOW_MAX; ++i) d_hist_[i] = 0;
-}
-
+// Unconfigured (w2r_pid.h: all zero), update() is defined and gives 0: the
+// gains and the error caps are 0 (clamp16 to [0, 0] gives 0), so every
+// term is 0; the window d_n_ = 0 wraps the ring index to 0 (slot 0 exists);
+// a sum of 0 is >= sat_q12_ = 0 and gives out_lim_ = 0; the band span 0
+// never matches. The first configure() sets a window of 1 or more, which
+// clears the ring.
 void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
     const float pwm_per_deg = (float)cfg::PWM_MAX / leg.counts_per_deg;  // duty 1.0 = PWM_MAX
     const float tick_s = (float)cfg::INNER_PERIOD_US * 1e-6f;
     int32_t old_p = kp_q12() * clamp32(last_err_, -e_cap_p_, e_cap_p_);
 
-    kp_.set(native(g.kp * pwm_per_deg * 4096.0f));
-    ki_.set(native(g.ki * pwm_per_deg * tick_s * 1048576.0f));
+    kp_.set(native(g.kp * pwm_per_deg * 4096.0f, K_CAP));
+    ki_.set(native(g.ki * pwm_per_deg * tick_s * 1048576.0f, K_CAP));
     uint8_t n = leg.d_window_ticks;
     n = n < 1 ? 1 : n > cfg::PID_D_WINDOW_MAX ? (uint8_t)cfg::PID_D_WINDOW_MAX : n;
     if (n != d_n_) {
@@ -80,28 +76,28 @@ void Pid::configure(const cfg::PidCfg& g, const cfg::LegCfg& leg) {
         for (uint8_t i = 0; i < cfg::PID_D_WINDOW_MAX; ++i) d_hist_[i] = 0;
     }
     // kd per count of the N-tick difference: the rate is that difference / N ticks.
-    kd_.set(native(g.kd * pwm_per_deg / (tick_s * (float)n) * 4096.0f));
+    kd_.set(native(g.kd * pwm_per_deg / (tick_s * (float)n) * 4096.0f, K_CAP));
     e_cap_p_ = cap_for(kp_q12(), TERM_CAP_Q12);
     d_cap_ = cap_for(kd_q12(), TERM_CAP_Q12);
 
-    float lim = g.output_limit * (float)cfg::PWM_MAX;
-    int32_t ol = lim > 0 ? round_to_i32(lim) : 0;
-    out_lim_ = (int16_t)(ol > cfg::DUTY_LIMIT_PWM ? cfg::DUTY_LIMIT_PWM : ol);
+    out_lim_ = (int16_t)native(g.output_limit * (float)cfg::PWM_MAX, cfg::DUTY_LIMIT_PWM);
     lim_q12_ = (int32_t)out_lim_ * 4096L;
     sat_q12_ = lim_q12_ - 2048;
     neg_lim_q12_ = -lim_q12_;
     neg_sat_q12_ = -sat_q12_;
-    float il = g.integral_limit * (float)cfg::PWM_MAX * 1048576.0f;
-    i_lim_q20_ = il > 0 ? (il > 1.0e9f ? 1000000000L : round_to_i32(il)) : 0;  // headroom for i + step
-    e_cap_i_ = cap_for(ki_q20(), i_lim_q20_ > 0 ? i_lim_q20_ : 1);
+    // at most 1e9: headroom for i + step
+    i_lim_q20_ = native(g.integral_limit * (float)cfg::PWM_MAX * 1048576.0f, 1000000000L);
+    // A limit of 0 gives a cap of 1 (0 / ki + 1): the integral stays 0 anyway.
+    e_cap_i_ = cap_for(ki_q20(), i_lim_q20_);
     neg_i_lim_q20_ = -i_lim_q20_;
 
-    // Degrees to counts as w2r-codegen reports the default's conversion
-    // (floorf(v * scale + 0.5f), Params::to_native); at most the leg's
+    // Degrees to counts as w2r-codegen reports the default's conversion,
+    // floorf(v * scale + 0.5f) (Params::to_native): round_to_i32 of the
+    // product is that for a positive one, and native() rounds no other
+    // (it gives 0 for a band <= 0 or NaN, as before). At most the leg's
     // tolerance, so a leg idle inside the band counts as reached (the spec
     // and the parameter's range already say so; this holds it for any value).
-    int32_t dbc = g.deadband_deg > 0.0f ? Params::to_native(g.deadband_deg, leg.counts_per_deg) : 0;  // also NaN
-    if (dbc > leg.tolerance_counts) dbc = leg.tolerance_counts;
+    int32_t dbc = native(g.deadband_deg * leg.counts_per_deg, leg.tolerance_counts);
     if (dbc > ERR_CAP) dbc = ERR_CAP;
     db_ = (int16_t)dbc;
     db_span_ = dbc > 0 ? (uint16_t)(2 * dbc + 1) : 0;

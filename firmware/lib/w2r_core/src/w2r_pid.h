@@ -68,7 +68,11 @@ public:
     // Per-tick measured difference cap (counts per tick; ~1 M counts/s, far
     // beyond any encoder): with the window <= 32 ticks the sum fits int16.
     static const int16_t D_STEP_CAP = 1023;
-    Pid();
+    // No constructor: every member is value-initialised ({} below), so an
+    // unconfigured Pid, static or local, is all zero: gains, limits, caps
+    // and window 0, and update() gives 0 (w2r_pid.cpp says why). A value
+    // per field here would repeat what configure() and the first update()
+    // set before anything reads it.
 
     void configure(const cfg::PidCfg& g, const cfg::LegCfg& leg);
     // Forget the integral and the derivative memory (after a fault, or when
@@ -103,33 +107,33 @@ public:
     };
 
 private:
-    Gain kp_, ki_, kd_;
-    int32_t i_q20_, i_lim_q20_;
+    Gain kp_{}, ki_{}, kd_{};
+    int32_t i_q20_{}, i_lim_q20_{};
     // Deadband: |e| <= db_ is (uint16_t)(e + db_) < db_span_ with db_span_
     // = 2 db_ + 1, or 0 (never true) when the band is off. Early, inside the
     // AVR's 64-byte displacement reach: placed last, their loads took
     // pointer arithmetic and the inner tick 44 cycles more (1821 vs 1777).
-    int16_t db_;
-    uint16_t db_span_;
-    int32_t prev_meas_;
+    int16_t db_{};
+    uint16_t db_span_{};
+    int32_t prev_meas_{};
     // Derivative window: the last d_n_ per-tick differences (each capped at
     // D_STEP_CAP, so their sum fits int16) and their running sum.
-    int16_t d_hist_[cfg::PID_D_WINDOW_MAX];
-    int16_t d_sum_;
-    uint8_t d_n_, d_idx_;
-    bool primed_;  // here, not last: inside the AVR's 64-byte displacement reach
+    int16_t d_hist_[cfg::PID_D_WINDOW_MAX]{};
+    int16_t d_sum_{};
+    uint8_t d_n_{}, d_idx_{};
+    bool primed_{};  // here, not last: inside the AVR's 64-byte displacement reach
     // The output limit in Q12 (anti-windup test), and the same less half a
     // PWM step: update() decides saturation on the unrounded sum and only
     // rounds when the output is inside the limits.
-    int32_t lim_q12_, sat_q12_;
-    int16_t e_cap_p_, e_cap_i_, d_cap_;  // keep every product inside int32
-    int16_t last_err_;
-    int16_t out_lim_;
-    int16_t out_;
+    int32_t lim_q12_{}, sat_q12_{};
+    int16_t e_cap_p_{}, e_cap_i_{}, d_cap_{};  // keep every product inside int32
+    int16_t last_err_{};
+    int16_t out_lim_{};
+    int16_t out_{};
     // The negated limits, set with the limits in configure(): update()
     // compares against both sides every tick, and negating an int32 is eight
     // instructions on the AVR.
-    int32_t neg_i_lim_q20_, neg_lim_q12_, neg_sat_q12_;
+    int32_t neg_i_lim_q20_{}, neg_lim_q12_{}, neg_sat_q12_{};
 };
 
 }  // namespace w2r
