@@ -222,10 +222,14 @@ def clang_ir(src: Path, dirs, out_dir: Path) -> dict:
 
 def same_ir(base: dict, mutant: dict) -> list:
     """The optimisation levels at which every (source, target) IR of the
-    mutant equals the original's ([] when none, or clang is missing)."""
+    mutant equals the original's ([] when none, or clang is missing). A
+    pair the original does not build is left out (a test program's fake
+    board for the avr target: its 1 << 20-byte buffer is no 16-bit-int
+    array); score_file names them and requires every core source."""
     levels = []
     for level in IR_LEVELS:
-        pairs = [(base[u].get(k), mutant[u].get(k)) for u in base for k in base[u] if k[0] == level]
+        pairs = [(base[u][k], mutant[u].get(k)) for u in base for k in base[u]
+                 if k[0] == level and base[u][k] is not None]
         if pairs and all(a is not None and a == b for a, b in pairs):
             levels.append(level)
     return levels
@@ -469,7 +473,11 @@ def score_file(name: str, survivors_out, only=None) -> tuple:
         assert base_code and all(None not in c.values() for c in base_code.values()), name
         compilers = sorted({c for code in base_code.values() for c in code})
         base_ir = {u: b.ir(u, work / "ir-base") for u in users}
-        assert all(None not in c.values() for c in base_ir.values()), f"{CLANG} does not build {name}"
+        assert all(None not in base_ir[u].values() for u in users if u in b.cpp), f"{CLANG} does not build {name}"
+        left_out = sorted({f"{u.name} for {k[1]}" for u in users for k, v in base_ir[u].items() if v is None})
+        if left_out:
+            print(f"mutate_firmware: {CLANG} does not build {', '.join(left_out)}: left out of the IR check",
+                  file=sys.stderr, flush=True)
         if any(base_ir.values()):
             compilers.append(f"or {CLANG} IR, or z3")
         for i, (no, new, old) in enumerate(mutants(original)):

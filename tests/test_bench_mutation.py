@@ -181,3 +181,20 @@ def test_z3_compares_what_a_method_leaves_in_its_object():
     assert ir_smt.prove(original, method("icmp ult i8 %3, 2"), "m") == ("proven", None)
     assert ir_smt.prove(original, method("icmp ult i8 %3, 2", at="6"), "m")[0] == "differs"
     assert ir_smt.prove(original, method("icmp ult i8 %3, 2", cap="3"), "m")[0] == "differs"
+
+
+def test_the_ir_check_leaves_out_only_what_the_original_does_not_build():
+    """A test program clang cannot build for avr (fake_board.h's 1 << 20
+    buffer) is left out of that target's IR comparison, not a reason to stop
+    the run; every pair the original builds must still match, and a mutant
+    that no longer builds where the original did is no match."""
+    import mutate_firmware
+    base = {"core.cpp": {("-O2", "x86_64"): "a", ("-O2", "avr"): "b"},
+            "test.cpp": {("-O2", "x86_64"): "t", ("-O2", "avr"): None}}
+    same = {"core.cpp": {("-O2", "x86_64"): "a", ("-O2", "avr"): "b"},
+            "test.cpp": {("-O2", "x86_64"): "t", ("-O2", "avr"): None}}
+    assert mutate_firmware.same_ir(base, same) == ["-O2"]
+    moved = {**same, "test.cpp": {("-O2", "x86_64"): "t2", ("-O2", "avr"): None}}
+    assert mutate_firmware.same_ir(base, moved) == []
+    broken = {**same, "core.cpp": {("-O2", "x86_64"): "a", ("-O2", "avr"): None}}
+    assert mutate_firmware.same_ir(base, broken) == []
