@@ -464,10 +464,10 @@ parameters:
     basis: "LSM6DS3 datasheet (DocID026899 Rev 8, February 2016), Table 3: angular rate zero-rate level G_TyOff +-10 dps typical (the LSM6DS3TR-C's is lower), on the pitch axis the estimator integrates; the firmware does not calibrate it, so with tau_s 0.25 it offsets theta_G by up to ~2.5 deg. Nominal 0: the sign is a chip's own"
   twin.imu_accel_delay_periods:
     estimate: [0.5, 2.0]
-    basis: "the LSM6DS3 datasheet (DocID026899 Rev 8) gives the accelerometer chain (analog anti-aliasing filter, its bandwidth set by the ODR, then the digital output stage) but no group delay; ours: half to two output periods at imu.odr_hz (2.4-9.6 ms at 208 Hz), what a ~ODR/2 anti-aliasing filter and the sample-and-hold of one output period give. Nominal one period"
+    basis: "the LSM6DS3 datasheet (DocID026899 Rev 8) gives the accelerometer chain (analog anti-aliasing filter, its bandwidth set by the ODR, then the digital output stage) but no group delay; ours: half to two output periods at imu.odr_hz (2.4-9.6 ms at 208 Hz), what a ~ODR/2 anti-aliasing filter and the sample-and-hold of one output period give; the twin makes the chain a first-order low-pass with this time constant (its group delay at the body's few Hz), so a one-step contact impulse is integrated, not point-sampled. Nominal one period"
   twin.imu_gyro_delay_periods:
     estimate: [0.5, 2.0]
-    basis: "the LSM6DS3 datasheet (DocID026899 Rev 8) gives the gyroscope's digital low-pass chain, its cut-off set by the ODR, but no group delay; ours: half to two output periods (2.4-9.6 ms at 208 Hz), as for the accelerometer. Nominal one period"
+    basis: "the LSM6DS3 datasheet (DocID026899 Rev 8) gives the gyroscope's digital low-pass chain, its cut-off set by the ODR, but no group delay; ours: half to two output periods (2.4-9.6 ms at 208 Hz), as for the accelerometer, and the same first-order low-pass in the twin. Nominal one period"
   twin.gear_backlash_deg:
     estimate: [0.5, 3.0]
     basis: "no figure for the FIT0487's 380:1 gearbox; ours: micro metal spur gearboxes of this size (five or six stages of 0.3-module spur gears) have about 1-3 deg of play at the output shaft. The encoder is on the motor shaft, so the firmware never sees the play"
