@@ -39,6 +39,19 @@ def test_every_physical_parameter_of_the_default_spec_has_a_source_or_an_interva
     assert md.returncode == 0 and md.stdout.startswith("| parameter | value |")
 
 
+def test_docs_twin_md_holds_the_parameter_table_the_spec_gives():
+    # docs/twin.md quotes `w2r-hil params --markdown`: a spec change that
+    # is not regenerated there is a second, stale copy (it once lacked the
+    # board's 14 rows).
+    md = params("--gait", SPEC, "--markdown")
+    assert md.returncode == 0, md.stderr
+    with open(os.path.join(os.path.dirname(HERE), "docs", "twin.md"), encoding="utf-8") as fh:
+        doc = fh.read()
+    table = md.stdout.strip("\n")
+    assert table.count("\n") >= 50
+    assert table in doc, "docs/twin.md's parameter table differs from `w2r-hil params --markdown`"
+
+
 @pytest.mark.parametrize("old, new, message", [
     ("  robot.mass_kg: {source:", "  robot.mas_kg: {source:", "did you mean 'robot.mass_kg'"),
     ("    estimate: [0, 3.0e-3]\n    basis: \"ours: gearbox viscous loss; no figure found\"",
