@@ -470,7 +470,14 @@ def score_file(name: str, survivors_out, only=None) -> tuple:
         users = b.users(name)
         # the unmutated file's optimised objects, for the survivors' comparison
         base_code = {u: b.optimised(u, work / "opt-base") for u in users}
-        assert base_code and all(None not in c.values() for c in base_code.values()), name
+        # the core's sources must build with every compiler; a test program
+        # may not (test_controller.cpp's fake board is too big for the AVR):
+        # that build is left out of the comparison (None on both sides), named
+        assert base_code and all(None not in base_code[u].values() for u in users if u in b.cpp), name
+        no_obj = sorted({f"{u.name} for {c}" for u in users for c, v in base_code[u].items() if v is None})
+        if no_obj:
+            print(f"mutate_firmware: no object of {', '.join(no_obj)}: left out of the object-code check",
+                  file=sys.stderr, flush=True)
         compilers = sorted({c for code in base_code.values() for c in code})
         base_ir = {u: b.ir(u, work / "ir-base") for u in users}
         assert all(None not in base_ir[u].values() for u in users if u in b.cpp), f"{CLANG} does not build {name}"
