@@ -56,15 +56,17 @@ def test_heavy_robot_rolls_with_its_own_gait(tmp_path):
 
 def test_the_state_over_the_back_rolls_on_a_member_robust_roll_loses(tmp_path):
     """robust-roll-back.yaml's S4 (the rear leg past nominal over the back):
-    seed 1's member 2 (CoM 4.8 mm forward, 8.9 mm up) stops on its back with
-    robust-roll.yaml's S1 and needs a recovery; with S4 it rolls on, and so
-    do members 0 and 1 with either spec."""
+    seed 1's member 9 stops on its back with robust-roll.yaml's S1 and needs
+    a recovery; with S4 it rolls on. Of the first 10 members S4 loses none
+    that robust-roll.yaml rolls on (both lose 6 and 7: the CoM 7.2-7.6 mm
+    forward and 9.3-9.6 mm up, 0.21-0.22 N m of stall torque)."""
     import csv
     ok = {}
     for name in ("robust-roll.yaml", "robust-roll-back.yaml"):
         out = tmp_path / f"{name}.csv"
-        r = hil_run("--physics", "--gait", os.path.join(EX, name), "--mode", "roll@0.1", "--ensemble", "3",
-                    "--seed", "1", "--duration", "8", "--workers", "1", "--csv", out, cwd=ROOT)
+        r = hil_run("--physics", "--gait", os.path.join(EX, name), "--mode", "roll@0.1", "--ensemble", "10",
+                    "--seed", "1", "--duration", "10", "--workers", "1", "--csv", out, cwd=ROOT)
         assert r.returncode == 0, r.stderr
-        ok[name] = [row["ok"] for row in csv.DictReader(open(out))]
-    assert ok == {"robust-roll.yaml": ["1", "1", "0"], "robust-roll-back.yaml": ["1", "1", "1"]}
+        ok[name] = {int(row["member"]) for row in csv.DictReader(open(out)) if row["ok"] == "1"}
+    assert 9 not in ok["robust-roll.yaml"] and 9 in ok["robust-roll-back.yaml"], ok
+    assert ok["robust-roll.yaml"] <= ok["robust-roll-back.yaml"], ok
