@@ -11,9 +11,9 @@
 # robust-roll.yaml 12 of 16; S4 rear -5, -8 or -10: 14 of 16 each; the legs
 # kept open over the back instead (S4 30 / 30: 0 of 16, 15 / 15: 4, rear 15
 # alone: 7) is worse, and so is opening the rear again to push (11 of 16).
-# On 64 members (10 s): seed 1 54 of 64 roll on (robust-roll.yaml 47), seed 2
-# 55 of 64 (48); the 8 mm step crossed by 44 of 64 (25), by the nominal robot
-# in 24 of 24 runs; CoT from power 1.35 median (1.24): docs/twin.md's table.
+# On 64 members (10 s): seed 1 57 of 64 roll on (robust-roll.yaml 49), seed 2
+# 58 of 64 (50); the 8 mm step crossed by 48 of 64 (27), by the nominal robot
+# in 24 of 24 runs; CoT from power 1.38 median (1.31): docs/twin.md's table.
 # A whole spec, not an extends, so w2r-design tune can rewrite it in place.
 #
 # walk2roll default robot: the prototype and controller of the paper
