@@ -154,7 +154,8 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
     ts = [t_all[k] for k in keep]
     steps = sorted(y - x for x, y in zip(ts, ts[1:]))
     med = steps[len(steps) // 2]
-    gaps = [y - x for x, y in zip(ts, ts[1:]) if y - x > GAP_FACTOR * med]
+    holes = [(x, y) for x, y in zip(ts, ts[1:]) if y - x > GAP_FACTOR * med]
+    gaps = [y - x for x, y in holes]
     notes = [f"segment {pick + 1} of {len(segs)} (lines {first_line}-{log.lines[b - 1]}), "
              f"{len(keep)} rows over {ts[0]:.2f}-{ts[-1]:.2f} s compared"
              + (f" (the rest of the segment, to {t[-1]:.2f} s, is past --window {window_s:g} s)"
@@ -173,17 +174,17 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
         digest = hashlib.sha256(fh.read()).hexdigest()
     mode = log.cols["mode"]
     gait_row = next((j for j, k in enumerate(keep) if mode[k] in ("roll", "walk")), len(keep))
-    # the log's first state change in the gait: until then the legs follow
-    # timers and the PIDs only (no guard on theta_G has fired)
     state = log.cols.get("state")
-    first_change = None
-    if state is not None and gait_row < len(keep):
-        s0 = state[keep[gait_row]]
-        first_change = next((ts[j] for j in range(gait_row + 1, len(keep)) if state[keep[j]] != s0), None)
     duty = float((getattr(model, "homing", None) or {}).get("duty", 0) or 0)
     events = _events(ts, [mode[k] for k in keep], None if state is None else [state[k] for k in keep],
                      _floats([log.cols["t_state_s"][k] for k in keep]) if "t_state_s" in log.cols else None,
                      [log.cols["front_duty"][k] for k in keep], [log.cols["rear_duty"][k] for k in keep], duty)
+    # the log's first state change in the gait, at its event's time (a row
+    # after a gap may show it long after it happened): until then the legs
+    # follow timers and the PIDs only (no guard on theta_G has fired)
+    first_change = None
+    if state is not None and gait_row < len(keep):
+        first_change = next((te for kind, te in events if kind.startswith("state ") and te > ts[gait_row]), None)
     # a request that waited for homing: the twin takes it its own homing's
     # end plus the log's wait after the robot's (trial_task), not at a fixed
     # time, nor at the replay's next link poll (100 ms steps)
@@ -193,7 +194,7 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
     if waited and home_s is not None and taken_s is not None and taken_s > home_s:
         wait = {"home_s": home_s, "after_s": taken_s - home_s, "mode": schedule[0][1]}
     return {"gait_row": gait_row, "first_change_s": first_change, "events": events, "homing_duty": duty,
-            "wait": wait, "step_s": med, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
+            "wait": wait, "holes": holes, "step_s": med, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
             "body": [log.cols["body_deg"][k] for k in keep], "schedule": schedule, "end_s": ts[-1],
             "notes": notes, "rows": len(keep), "sha256": digest, "segment": pick + 1}
 
@@ -223,6 +224,27 @@ def _floats(cells):
         return [float(c) for c in cells]
     except (TypeError, ValueError):
         return None
+
+
+def _as_logged(ts, holes, step_s):
+    """Indices of the twin's rows the log could have shown: those inside a
+    gap of the log (dropped rows, a reconnect) are left out, so the twin's
+    events are read by the same rule from the same rows as the log's. Read
+    from every row instead, a state the log's gap hides (robot 2's S2,
+    wholly inside the 0.3 s reconnect, docs/twin.md) is one event the log
+    lacks, and every event after it is matched with the wrong one; and a
+    dropped row at homing's end moves the log's "home" by half a row step
+    and not the twin's, so the waited request went 5 ms early."""
+    if not holes:
+        return range(len(ts))
+    keep, j, m = [], 0, 0.5 * step_s
+    for i, t in enumerate(ts):
+        while j < len(holes) and holes[j][1] - m <= t:
+            j += 1
+        if j < len(holes) and holes[j][0] + m < t:
+            continue
+        keep.append(i)
+    return keep
 
 
 def _events(t, mode, state, t_state, fd, rd, duty):
@@ -318,9 +340,11 @@ def residual(result, ref):
     ts = [float(r[idx["t_s"]]) for r in rows]
     sims = {key: [float(r[idx[c]]) for r in rows]
             for key, c in (("front", "front_deg"), ("rear", "rear_deg"), ("body", "unwrapped_deg"))}
-    sim_events = _events(ts, [r[idx["mode"]] for r in rows], [r[idx["state"]] for r in rows],
-                         _floats([r[idx["t_state_s"]] for r in rows]), [float(r[idx["front_duty"]]) for r in rows],
-                         [float(r[idx["rear_duty"]]) for r in rows], ref.get("homing_duty", 0.0))
+    seen = [rows[i] for i in _as_logged(ts, ref.get("holes"), ref.get("step_s", 0.0))]
+    sim_events = _events([float(r[idx["t_s"]]) for r in seen], [r[idx["mode"]] for r in seen],
+                         [r[idx["state"]] for r in seen], _floats([r[idx["t_state_s"]] for r in seen]),
+                         [float(r[idx["front_duty"]]) for r in seen], [float(r[idx["rear_duty"]]) for r in seen],
+                         ref.get("homing_duty", 0.0))
     t, offs = _aligned(ref["t"], ref.get("events", []), sim_events)
     channels = ref.get("channels", CHANNELS)
     out, sq_all, series = {"front": 0.0, "rear": 0.0, "body": 0.0}, 0.0, []
@@ -365,6 +389,7 @@ def _schedule(spec_text, spec_name, member, ref, timestep_s, offset_s=0.0):
     cols = pre.columns
     rows = [line.split(",") for line in pre.lines]
     at = {c: cols.index(c) for c in ("t_s", "mode", "front_duty", "rear_duty")}
+    rows = [rows[i] for i in _as_logged([float(r[at["t_s"]]) for r in rows], ref.get("holes"), ref.get("step_s", 0.0))]
     ts = [float(r[at["t_s"]]) for r in rows]
     ev = _events(ts, [r[at["mode"]] for r in rows], None, None, [float(r[at["front_duty"]]) for r in rows],
                  [float(r[at["rear_duty"]]) for r in rows], ref.get("homing_duty", 0.0))
@@ -380,7 +405,7 @@ def trial_task(spec_text, spec_name, values, plan):
     mode requests, against the log's rows. Pure in its arguments."""
     from . import ensemble
     member = {"i": 0, "values": {**plan.get("fixed", {}), **values}, "noise_seed": plan["noise_seed"],
-              "init_pitch_deg": 0.0, "step": None}
+              "noise_scale": plan.get("noise_scale", 1.0), "init_pitch_deg": 0.0, "step": None}
     ref = plan["ref"]
     with ensemble._LOCK:
         schedule = _schedule(spec_text, spec_name, member, ref, plan["timestep_s"], plan.get("take_offset_s", 0.0))
