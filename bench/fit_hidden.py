@@ -8,6 +8,7 @@ truth that does not reproduce its own log.
 
     python bench/fit_hidden.py make OUTDIR            # robot1.yaml, robot2.yaml, their logs and held-out runs
     python bench/fit_hidden.py truth OUTDIR ROBOT     # the truth's residual per stage, at the log's settings
+    python bench/fit_hidden.py predict OUTDIR ROBOT FITTED.yaml [N]   # held-out time per revolution, fitted band
 
 Then `w2r-design fit OUTDIR/robotN.csv --gait gait.yaml -o fitted.yaml`."""
 from __future__ import annotations
@@ -113,8 +114,64 @@ def truth(outdir, name, noise_scale=None):
                   + f", events matched {res['matched']}, shift {res['shift_s'] * 1000:.1f} ms")
 
 
+def _yaml_num(v):
+    t = repr(float(v))
+    return t.replace("e", ".0e", 1) if "e" in t and "." not in t else t     # YAML reads 9e-09 as text
+
+
+def _with(text, values):
+    """The spec text with these values where fitted.yaml writes them."""
+    import re
+    for k, v in values.items():
+        if k.startswith("geometry.com_mm."):
+            axis = k[-1]
+            text, n = re.subn(r"(com_mm: \{[^}]*\b" + axis + r": )[^,}]+", lambda m: m.group(1) + _yaml_num(v), text, count=1)
+        else:
+            text, n = re.subn(r"^(  " + k.split(".")[1] + r": ).*$", lambda m: m.group(1) + _yaml_num(v), text, count=1,
+                              flags=re.M)
+        assert n == 1, k
+    return text
+
+
+def _s_per_rev(spec, csv):
+    import re
+    r = subprocess.run([os.path.join(BIN, "w2r-hil"), "run", "--physics", "--gait", spec, "--mode", "roll@0.1",
+                        "--duration", str(HELD_OUT_S), "--seed", str(HELD_OUT_SEED), "--csv", csv],
+                       check=True, capture_output=True, text=True)
+    m = re.search(r"revolutions \(([\d.]+) s each\)", r.stdout)
+    return float(m.group(1)) if m else None
+
+
+def predict(outdir, name, fitted, n=8):
+    """The held-out run (another noise seed, 10 s) of the robot, of the
+    fitted twin, and of n draws from the fitted intervals (seeded, uniform
+    on each interval's own scale, the rest of fitted.yaml as written): the
+    fitted twin's prediction as a band over its stated uncertainty."""
+    from w2r.codegen import load_spec
+    from w2r.hil.studies import fit
+    model = load_spec(fitted)
+    text = open(fitted, encoding="utf-8").read()
+    iv = {k: e["estimate"] for k, e in model.parameters if k in ROBOTS[name]}
+    truth = _s_per_rev(os.path.join(outdir, name + ".yaml"), os.path.join(outdir, "predict.csv"))
+    preds = [_s_per_rev(fitted, os.path.join(outdir, "predict.csv"))]
+    rnd = random.Random(1)
+    for j in range(n):
+        vals = {k: fit._from_unit(k, rnd.random(), lo, hi) for k, (lo, hi) in iv.items()}
+        spec = os.path.join(outdir, f"predict-{j}.yaml")
+        with open(spec, "w", encoding="utf-8") as fh:
+            fh.write(_with(text, vals))
+        preds.append(_s_per_rev(spec, os.path.join(outdir, "predict.csv")))
+    got = sorted(p for p in preds if p is not None)
+    med = got[len(got) // 2] if got else None
+    print(f"{name}: robot {truth} s per revolution; fitted {preds[0]}; the fitted and {n} draws from the intervals: "
+          f"{['-' if p is None else p for p in preds]} (None: did not roll on); median {med}"
+          + (f" ({100 * (med - truth) / truth:+.1f} %)" if med and truth else ""))
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "make":
         make(sys.argv[2])
     elif sys.argv[1] == "truth":
         truth(sys.argv[2], sys.argv[3], float(sys.argv[4]) if len(sys.argv) > 4 else None)
+    elif sys.argv[1] == "predict":
+        predict(sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]) if len(sys.argv) > 5 else 8)

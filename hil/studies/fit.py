@@ -815,10 +815,15 @@ def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner
     (trust region reflective, in the estimate's bounds) warm-started from
     the held value before (a continuation along the valley the motor
     constants trade off in; each start the best of that, the curvature's
-    profile trace and the best search trial at the held value), and the
-    profile the least RMS residual any of its runs reached. A side stops
-    once PROFILE_PAST + 1 held values in a row lie over threshold (the
-    fit's noise floor: a rough floor may dip back under it). The interval is
+    profile trace and the best run so far at the held value, the search's
+    or any profile's), and the profile the least RMS residual any of its
+    runs reached. A side stops once PROFILE_PAST + 1 held values in a row
+    lie over threshold (the fit's noise floor: a rough floor may dip back
+    under it). Once every key has walked, a held value over threshold is
+    re-fitted again from the best run any profile made near it, where that
+    is better than its own (the valley is narrower than the re-fit's
+    steps, so a continuation can lose it that another key's walk
+    crossed). The interval is
     where the profile stays within threshold, its ends interpolated
     linearly in the residual between the last held value inside and the
     first outside (the estimate's end where it never leaves). Why: the
@@ -829,80 +834,120 @@ def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner
     from scipy.optimize import least_squares
     plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "fixed": fixed or {}, "series": True}
     u_best = {k: _to_unit(k, best["values"][k], lo, hi) for k, (lo, hi) in dims}
-    out = {}
+    # every run, the profiles' own re-fits included: after the walks, a
+    # second start for a held value left over threshold (one key's walk can
+    # cross the valley floor another's continuation lost: the second hidden
+    # robot's no-load speed profile 0.21 deg at 44.8 rpm from its own
+    # continuation, 0.16 re-fitted from a run of another walk, docs/twin.md).
+    # The walks themselves start from the search's trials only, so that
+    # each point can only improve on the continuation's (taking a pool
+    # start in the walk moved a later walk off its path: 0.14 -> 0.19 deg)
+    pool = [{"values": d["values"], "total": d["residual"]["total"]} for d in done]
+    runs = {}
+
+    def refit(k, u_k, x0):
+        plo, phi = dict(dims)[k]
+        others = [(j, (lo, hi)) for j, (lo, hi) in dims if j != k]
+        cache = {}
+
+        def values_at(x):
+            v = {j: _from_unit(j, x[i], lo, hi) for i, (j, (lo, hi)) in enumerate(others)}
+            v[k] = _from_unit(k, u_k, plo, phi)
+            return v
+
+        def run(xs):
+            todo = [tuple(np.round(x, 12)) for x in xs]
+            new = [x for x in dict.fromkeys(todo) if x not in cache]
+            for x, r in zip(new, runner.map([(spec_text, spec_path, values_at(x), plan) for x in new])):
+                cache[x] = np.array(r["residual"]["series"])
+                pool.append({"values": values_at(x), "total": math.sqrt(float(np.mean(cache[x] ** 2)))})
+            runs[k] = runs.get(k, 0) + len(new)
+            return [cache[x] for x in todo]
+
+        def jac(x):
+            return box_jacobian(run, x)
+
+        # the start: the best of the given ones (the held value before's
+        # re-fit: the continuation; the curvature's profile trace: the
+        # others' Gauss-Newton optimum with this one held; the best run so
+        # far at this held value: the valley need not be straight)
+        starts = [np.clip(x, 0.0, 1.0) for x in x0]
+        f0 = run(starts)
+        x0 = starts[min(range(len(starts)), key=lambda i: (float(np.mean(f0[i] ** 2)), i))]
+        if others:
+            least_squares(lambda x: run([x])[0], x0, jac=jac, bounds=(0.0, 1.0),
+                          method="trf", x_scale=1.0, max_nfev=PROFILE_NFEV)
+        x, f = min(cache.items(), key=lambda kv: (float(np.mean(kv[1] ** 2)), kv[0]))
+        return np.array(x), math.sqrt(float(np.mean(f ** 2)))
+
+    def others_u(k, values):
+        return np.array([_to_unit(j, values[j], lo, hi) for j, (lo, hi) in dims if j != k])
+
+    searched = len(pool)
+
+    def nearest(k, u_k, below=math.inf, among=None):
+        """The best run (of the first `among` in the pool: default all) with
+        k within half a profile step of u_k, if under `below`: [its other
+        values in unit coordinates] or []."""
+        plo, phi = dict(dims)[k]
+        near = [d for d in pool[:among] if d["total"] < below
+                and abs(_to_unit(k, d["values"][k], plo, phi) - u_k) <= PROFILE_STEP / 2]
+        if not near:
+            return []
+        return [others_u(k, min(near, key=lambda d: d["total"])["values"])]
+
+    walked = {}
     for k, (plo, phi) in dims:
         if k not in keys:
             continue
-        others = [(j, (lo, hi)) for j, (lo, hi) in dims if j != k]
-        runs = [0]
-
-        def refit(u_k, x0):
-            cache = {}
-
-            def values_at(x):
-                v = {j: _from_unit(j, x[i], lo, hi) for i, (j, (lo, hi)) in enumerate(others)}
-                v[k] = _from_unit(k, u_k, plo, phi)
-                return v
-
-            def run(xs):
-                todo = [tuple(np.round(x, 12)) for x in xs]
-                new = [x for x in dict.fromkeys(todo) if x not in cache]
-                for x, r in zip(new, runner.map([(spec_text, spec_path, values_at(x), plan) for x in new])):
-                    cache[x] = np.array(r["residual"]["series"])
-                runs[0] += len(new)
-                return [cache[x] for x in todo]
-
-            def jac(x):
-                return box_jacobian(run, x)
-
-            # the start: the best of the held value before's re-fit (the
-            # continuation), the curvature's profile trace (the others'
-            # Gauss-Newton optimum with this one held) and the best search
-            # trial at this held value (the valley need not be straight)
-            starts = [np.clip(x, 0.0, 1.0) for x in x0]
-            f0 = run(starts)
-            x0 = starts[min(range(len(starts)), key=lambda i: (float(np.mean(f0[i] ** 2)), i))]
-            if others:
-                least_squares(lambda x: run([x])[0], x0, jac=jac, bounds=(0.0, 1.0),
-                              method="trf", x_scale=1.0, max_nfev=PROFILE_NFEV)
-            x, f = min(cache.items(), key=lambda kv: (float(np.mean(kv[1] ** 2)), kv[0]))
-            return np.array(x), math.sqrt(float(np.mean(f ** 2)))
-
-        x_best = np.array([u_best[j] for j, _ in others])
         i_k = [j for j, _ in dims].index(k)
         io = [i for i, (j, _) in enumerate(dims) if j != k]
+        x_best = others_u(k, best["values"])
 
         def trace(u_k):
             if inv is None or inv[i_k][i_k] <= 0:
                 return []
             return [x_best + np.array([inv[i][i_k] for i in io]) / inv[i_k][i_k] * (u_k - u_best[k])]
 
-        def nearest(u_k):
-            near = [d for d in done if abs(_to_unit(k, d["values"][k], plo, phi) - u_k) <= PROFILE_STEP / 2]
-            if not near:
-                return []
-            d = min(near, key=lambda d: (d["residual"]["total"], d["number"]))
-            return [np.array([_to_unit(j, d["values"][j], lo, hi) for j, (lo, hi) in others])]
-        points = [(u_best[k], best["residual"]["total"])]
-        ends = {}
         for side in (-1, 1):
-            walked, x0, u, out_run = [points[0]], x_best, u_best[k], 0
+            w, x0, u, out_run = [(u_best[k], best["residual"]["total"])], x_best, u_best[k], 0
             while out_run <= PROFILE_PAST and (u < 1.0 if side > 0 else u > 0.0):
                 u = min(max(u + side * PROFILE_STEP, 0.0), 1.0)
-                x0, r = refit(u, [x0] + trace(u) + nearest(u))
-                walked.append((u, r))
+                x0, r = refit(k, u, [x0] + trace(u) + nearest(k, u, among=searched))
+                w.append((u, r))
                 out_run = out_run + 1 if r > threshold else 0
-            inside = max(i for i, (_, r) in enumerate(walked) if r <= threshold or i == 0)
-            if inside + 1 < len(walked):
+            walked[(k, side)] = w
+    # second pass, once every profile has walked: a held value left over
+    # threshold is re-fitted from the best run any profile made near it,
+    # where that run is better than the point's own re-fit
+    for (k, side), w in walked.items():
+        for i in range(1, len(w)):
+            u, r = w[i]
+            if r <= threshold:
+                continue
+            start = nearest(k, u, below=r)
+            if start:
+                _, r2 = refit(k, u, start)
+                if r2 < r:
+                    w[i] = (u, r2)
+    out = {}
+    for k, (plo, phi) in dims:
+        if k not in keys:
+            continue
+        ends, points = {}, [(u_best[k], best["residual"]["total"])]
+        for side in (-1, 1):
+            w = walked[(k, side)]
+            inside = max(i for i, (_, r) in enumerate(w) if r <= threshold or i == 0)
+            if inside + 1 < len(w):
                 # the edge: where the profile crosses threshold between the held values
-                (u0, r0), (u1, r1) = walked[inside], walked[inside + 1]
+                (u0, r0), (u1, r1) = w[inside], w[inside + 1]
                 ends[side] = u0 + (u1 - u0) * (threshold - r0) / (r1 - r0) if r1 > r0 and threshold > r0 else u0
             else:
-                ends[side] = walked[-1][0]
-            points += walked[1:]
+                ends[side] = w[-1][0]
+            points += w[1:]
         points.sort()
         out[k] = {"interval": (_from_unit(k, ends[-1], plo, phi), _from_unit(k, ends[1], plo, phi)),
-                  "points": [(_from_unit(k, u, plo, phi), r) for u, r in points], "runs": runs[0]}
+                  "points": [(_from_unit(k, u, plo, phi), r) for u, r in points], "runs": runs.get(k, 0)}
     return out
 
 
@@ -1100,7 +1145,11 @@ def plan_stages(spec_text, spec_path, model, ref, dims, trials, seed, runner, ti
         return whole
     n1 = max(8, int(round(trials * STAGE1_SHARE)))
     return [{"ref": early, "dims": dims, "keys": [k for k, _ in motor], "trials": n1, "polish": (DET_POLISH_SHARE, DET_STARTS),
-             "profile": [k for k, _ in motor],
+             # every value profiled, not the motor constants only: the CoM and the floor friction lie along
+             # the same valley (the second hidden robot: floor friction ~ CoM y +0.58, ~ stall torque +0.57),
+             # whose length a curvature at the best does not see (its floor friction's [0.405, 0.502]
+             # missed the truth's 0.4, docs/twin.md)
+             "profile": [k for k, _ in dims],
              "what": f"stage 1: all {len(dims)} values on the legs over {early['t'][0]:.2f}-"
                      f"{early['end_s']:.2f} s, before the IMU noise reaches them; the {len(motor)} motor "
                      "constants taken from here (and any other value it pins down more narrowly than stage 2)"},
