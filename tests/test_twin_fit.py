@@ -94,10 +94,12 @@ def test_fit_brings_the_twin_to_the_log_and_writes_a_spec_that_says_where_from(f
     fit_r = float(re.search(r"fitted \(trial \d+\) ([\d.]+) deg", rep).group(1))
     # each stretch between the log's events is compared from the twin's own
     # event (fit.residual), so even the spec's values are not off by a whole
-    # phase: its residual is 4.03 deg here, the fitted 1.65 (the noise
-    # floor's; 3.9 and 1.4 before main's firmware cycle counts changed the
-    # loop's virtual time, hil/avr_loop_cycles.json: main fails 2.5 there)
-    assert fit_r < spec_r / 2.4, rep
+    # phase; the twin's events are read from the rows the log kept and the
+    # legs' stage ends at the first state change's own time (fit._as_logged,
+    # reference): the spec's 3.57 deg here, the fitted 0.43 (8.3x). Reading
+    # the twin's events from all its rows, it was 4.03 -> 1.65 (2.4x), which
+    # this bound fails
+    assert fit_r < spec_r / 4, rep
     model = load_spec(str(fitted["out"]))
     entries = dict(model.parameters)
     for key in ("plant.no_load_rpm", "geometry.com_mm.y"):
