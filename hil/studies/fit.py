@@ -43,10 +43,13 @@ roughness: a guard firing a loop earlier moves the residual more than
 the noise does); and every trial within the noise's spread. A direction
 the log does not pin down keeps its estimate; that is the answer, not a
 failure. The motor constants trade off along a long valley (the legs'
-log holds two duty levels), which a curvature at the best does not see
-the length of: each is also profiled (held at values an eighth of its
-estimate apart, the others re-fitted by scipy's least_squares at each),
-and its interval is the wider of that and the above. The pairs whose correlation in A^-1 is 0.5 or more are reported.
+log holds two duty levels), the CoM and the floor friction with them,
+which a curvature at the best does not see the length of: each value of
+the legs' stage is also profiled (held at values an eighth of its
+estimate apart, the others re-fitted by scipy's least_squares at each,
+then a held value left over the threshold re-fitted from the best run any
+profile made near it), and its interval is the wider of that and the
+above. The pairs whose correlation in A^-1 is 0.5 or more are reported.
 fitted.yaml holds the best values where the spec
 writes them and, in `parameters:`, each fitted estimate's interval
 replaced by its fitted one and a `fitted:` text naming the log (its file
