@@ -43,10 +43,13 @@ roughness: a guard firing a loop earlier moves the residual more than
 the noise does); and every trial within the noise's spread. A direction
 the log does not pin down keeps its estimate; that is the answer, not a
 failure. The motor constants trade off along a long valley (the legs'
-log holds two duty levels), which a curvature at the best does not see
-the length of: each is also profiled (held at values an eighth of its
-estimate apart, the others re-fitted by scipy's least_squares at each),
-and its interval is the wider of that and the above. The pairs whose correlation in A^-1 is 0.5 or more are reported.
+log holds two duty levels), the CoM and the floor friction with them,
+which a curvature at the best does not see the length of: each value of
+the legs' stage is also profiled (held at values an eighth of its
+estimate apart, the others re-fitted by scipy's least_squares at each,
+then a held value left over the threshold re-fitted from the best run any
+profile made near it), and its interval is the wider of that and the
+above. The pairs whose correlation in A^-1 is 0.5 or more are reported.
 fitted.yaml holds the best values where the spec
 writes them and, in `parameters:`, each fitted estimate's interval
 replaced by its fitted one and a `fitted:` text naming the log (its file
@@ -154,7 +157,8 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
     ts = [t_all[k] for k in keep]
     steps = sorted(y - x for x, y in zip(ts, ts[1:]))
     med = steps[len(steps) // 2]
-    gaps = [y - x for x, y in zip(ts, ts[1:]) if y - x > GAP_FACTOR * med]
+    holes = [(x, y) for x, y in zip(ts, ts[1:]) if y - x > GAP_FACTOR * med]
+    gaps = [y - x for x, y in holes]
     notes = [f"segment {pick + 1} of {len(segs)} (lines {first_line}-{log.lines[b - 1]}), "
              f"{len(keep)} rows over {ts[0]:.2f}-{ts[-1]:.2f} s compared"
              + (f" (the rest of the segment, to {t[-1]:.2f} s, is past --window {window_s:g} s)"
@@ -173,17 +177,17 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
         digest = hashlib.sha256(fh.read()).hexdigest()
     mode = log.cols["mode"]
     gait_row = next((j for j, k in enumerate(keep) if mode[k] in ("roll", "walk")), len(keep))
-    # the log's first state change in the gait: until then the legs follow
-    # timers and the PIDs only (no guard on theta_G has fired)
     state = log.cols.get("state")
-    first_change = None
-    if state is not None and gait_row < len(keep):
-        s0 = state[keep[gait_row]]
-        first_change = next((ts[j] for j in range(gait_row + 1, len(keep)) if state[keep[j]] != s0), None)
     duty = float((getattr(model, "homing", None) or {}).get("duty", 0) or 0)
     events = _events(ts, [mode[k] for k in keep], None if state is None else [state[k] for k in keep],
                      _floats([log.cols["t_state_s"][k] for k in keep]) if "t_state_s" in log.cols else None,
                      [log.cols["front_duty"][k] for k in keep], [log.cols["rear_duty"][k] for k in keep], duty)
+    # the log's first state change in the gait, at its event's time (a row
+    # after a gap may show it long after it happened): until then the legs
+    # follow timers and the PIDs only (no guard on theta_G has fired)
+    first_change = None
+    if state is not None and gait_row < len(keep):
+        first_change = next((te for kind, te in events if kind.startswith("state ") and te > ts[gait_row]), None)
     # a request that waited for homing: the twin takes it its own homing's
     # end plus the log's wait after the robot's (trial_task), not at a fixed
     # time, nor at the replay's next link poll (100 ms steps)
@@ -193,7 +197,7 @@ def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
     if waited and home_s is not None and taken_s is not None and taken_s > home_s:
         wait = {"home_s": home_s, "after_s": taken_s - home_s, "mode": schedule[0][1]}
     return {"gait_row": gait_row, "first_change_s": first_change, "events": events, "homing_duty": duty,
-            "wait": wait, "step_s": med, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
+            "wait": wait, "holes": holes, "step_s": med, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
             "body": [log.cols["body_deg"][k] for k in keep], "schedule": schedule, "end_s": ts[-1],
             "notes": notes, "rows": len(keep), "sha256": digest, "segment": pick + 1}
 
@@ -223,6 +227,27 @@ def _floats(cells):
         return [float(c) for c in cells]
     except (TypeError, ValueError):
         return None
+
+
+def _as_logged(ts, holes, step_s):
+    """Indices of the twin's rows the log could have shown: those inside a
+    gap of the log (dropped rows, a reconnect) are left out, so the twin's
+    events are read by the same rule from the same rows as the log's. Read
+    from every row instead, a state the log's gap hides (robot 2's S2,
+    wholly inside the 0.3 s reconnect, docs/twin.md) is one event the log
+    lacks, and every event after it is matched with the wrong one; and a
+    dropped row at homing's end moves the log's "home" by half a row step
+    and not the twin's, so the waited request went 5 ms early."""
+    if not holes:
+        return range(len(ts))
+    keep, j, m = [], 0, 0.5 * step_s
+    for i, t in enumerate(ts):
+        while j < len(holes) and holes[j][1] - m <= t:
+            j += 1
+        if j < len(holes) and holes[j][0] + m < t:
+            continue
+        keep.append(i)
+    return keep
 
 
 def _events(t, mode, state, t_state, fd, rd, duty):
@@ -318,9 +343,11 @@ def residual(result, ref):
     ts = [float(r[idx["t_s"]]) for r in rows]
     sims = {key: [float(r[idx[c]]) for r in rows]
             for key, c in (("front", "front_deg"), ("rear", "rear_deg"), ("body", "unwrapped_deg"))}
-    sim_events = _events(ts, [r[idx["mode"]] for r in rows], [r[idx["state"]] for r in rows],
-                         _floats([r[idx["t_state_s"]] for r in rows]), [float(r[idx["front_duty"]]) for r in rows],
-                         [float(r[idx["rear_duty"]]) for r in rows], ref.get("homing_duty", 0.0))
+    seen = [rows[i] for i in _as_logged(ts, ref.get("holes"), ref.get("step_s", 0.0))]
+    sim_events = _events([float(r[idx["t_s"]]) for r in seen], [r[idx["mode"]] for r in seen],
+                         [r[idx["state"]] for r in seen], _floats([r[idx["t_state_s"]] for r in seen]),
+                         [float(r[idx["front_duty"]]) for r in seen], [float(r[idx["rear_duty"]]) for r in seen],
+                         ref.get("homing_duty", 0.0))
     t, offs = _aligned(ref["t"], ref.get("events", []), sim_events)
     channels = ref.get("channels", CHANNELS)
     out, sq_all, series = {"front": 0.0, "rear": 0.0, "body": 0.0}, 0.0, []
@@ -365,6 +392,7 @@ def _schedule(spec_text, spec_name, member, ref, timestep_s, offset_s=0.0):
     cols = pre.columns
     rows = [line.split(",") for line in pre.lines]
     at = {c: cols.index(c) for c in ("t_s", "mode", "front_duty", "rear_duty")}
+    rows = [rows[i] for i in _as_logged([float(r[at["t_s"]]) for r in rows], ref.get("holes"), ref.get("step_s", 0.0))]
     ts = [float(r[at["t_s"]]) for r in rows]
     ev = _events(ts, [r[at["mode"]] for r in rows], None, None, [float(r[at["front_duty"]]) for r in rows],
                  [float(r[at["rear_duty"]]) for r in rows], ref.get("homing_duty", 0.0))
@@ -380,7 +408,7 @@ def trial_task(spec_text, spec_name, values, plan):
     mode requests, against the log's rows. Pure in its arguments."""
     from . import ensemble
     member = {"i": 0, "values": {**plan.get("fixed", {}), **values}, "noise_seed": plan["noise_seed"],
-              "init_pitch_deg": 0.0, "step": None}
+              "noise_scale": plan.get("noise_scale", 1.0), "init_pitch_deg": 0.0, "step": None}
     ref = plan["ref"]
     with ensemble._LOCK:
         schedule = _schedule(spec_text, spec_name, member, ref, plan["timestep_s"], plan.get("take_offset_s", 0.0))
@@ -790,10 +818,15 @@ def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner
     (trust region reflective, in the estimate's bounds) warm-started from
     the held value before (a continuation along the valley the motor
     constants trade off in; each start the best of that, the curvature's
-    profile trace and the best search trial at the held value), and the
-    profile the least RMS residual any of its runs reached. A side stops
-    once PROFILE_PAST + 1 held values in a row lie over threshold (the
-    fit's noise floor: a rough floor may dip back under it). The interval is
+    profile trace and the best run so far at the held value, the search's
+    or any profile's), and the profile the least RMS residual any of its
+    runs reached. A side stops once PROFILE_PAST + 1 held values in a row
+    lie over threshold (the fit's noise floor: a rough floor may dip back
+    under it). Once every key has walked, a held value over threshold is
+    re-fitted again from the best run any profile made near it, where that
+    is better than its own (the valley is narrower than the re-fit's
+    steps, so a continuation can lose it that another key's walk
+    crossed). The interval is
     where the profile stays within threshold, its ends interpolated
     linearly in the residual between the last held value inside and the
     first outside (the estimate's end where it never leaves). Why: the
@@ -804,80 +837,120 @@ def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner
     from scipy.optimize import least_squares
     plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "fixed": fixed or {}, "series": True}
     u_best = {k: _to_unit(k, best["values"][k], lo, hi) for k, (lo, hi) in dims}
-    out = {}
+    # every run, the profiles' own re-fits included: after the walks, a
+    # second start for a held value left over threshold (one key's walk can
+    # cross the valley floor another's continuation lost: the second hidden
+    # robot's no-load speed profile 0.21 deg at 44.8 rpm from its own
+    # continuation, 0.16 re-fitted from a run of another walk, docs/twin.md).
+    # The walks themselves start from the search's trials only, so that
+    # each point can only improve on the continuation's (taking a pool
+    # start in the walk moved a later walk off its path: 0.14 -> 0.19 deg)
+    pool = [{"values": d["values"], "total": d["residual"]["total"]} for d in done]
+    runs = {}
+
+    def refit(k, u_k, x0):
+        plo, phi = dict(dims)[k]
+        others = [(j, (lo, hi)) for j, (lo, hi) in dims if j != k]
+        cache = {}
+
+        def values_at(x):
+            v = {j: _from_unit(j, x[i], lo, hi) for i, (j, (lo, hi)) in enumerate(others)}
+            v[k] = _from_unit(k, u_k, plo, phi)
+            return v
+
+        def run(xs):
+            todo = [tuple(np.round(x, 12)) for x in xs]
+            new = [x for x in dict.fromkeys(todo) if x not in cache]
+            for x, r in zip(new, runner.map([(spec_text, spec_path, values_at(x), plan) for x in new])):
+                cache[x] = np.array(r["residual"]["series"])
+                pool.append({"values": values_at(x), "total": math.sqrt(float(np.mean(cache[x] ** 2)))})
+            runs[k] = runs.get(k, 0) + len(new)
+            return [cache[x] for x in todo]
+
+        def jac(x):
+            return box_jacobian(run, x)
+
+        # the start: the best of the given ones (the held value before's
+        # re-fit: the continuation; the curvature's profile trace: the
+        # others' Gauss-Newton optimum with this one held; the best run so
+        # far at this held value: the valley need not be straight)
+        starts = [np.clip(x, 0.0, 1.0) for x in x0]
+        f0 = run(starts)
+        x0 = starts[min(range(len(starts)), key=lambda i: (float(np.mean(f0[i] ** 2)), i))]
+        if others:
+            least_squares(lambda x: run([x])[0], x0, jac=jac, bounds=(0.0, 1.0),
+                          method="trf", x_scale=1.0, max_nfev=PROFILE_NFEV)
+        x, f = min(cache.items(), key=lambda kv: (float(np.mean(kv[1] ** 2)), kv[0]))
+        return np.array(x), math.sqrt(float(np.mean(f ** 2)))
+
+    def others_u(k, values):
+        return np.array([_to_unit(j, values[j], lo, hi) for j, (lo, hi) in dims if j != k])
+
+    searched = len(pool)
+
+    def nearest(k, u_k, below=math.inf, among=None):
+        """The best run (of the first `among` in the pool: default all) with
+        k within half a profile step of u_k, if under `below`: [its other
+        values in unit coordinates] or []."""
+        plo, phi = dict(dims)[k]
+        near = [d for d in pool[:among] if d["total"] < below
+                and abs(_to_unit(k, d["values"][k], plo, phi) - u_k) <= PROFILE_STEP / 2]
+        if not near:
+            return []
+        return [others_u(k, min(near, key=lambda d: d["total"])["values"])]
+
+    walked = {}
     for k, (plo, phi) in dims:
         if k not in keys:
             continue
-        others = [(j, (lo, hi)) for j, (lo, hi) in dims if j != k]
-        runs = [0]
-
-        def refit(u_k, x0):
-            cache = {}
-
-            def values_at(x):
-                v = {j: _from_unit(j, x[i], lo, hi) for i, (j, (lo, hi)) in enumerate(others)}
-                v[k] = _from_unit(k, u_k, plo, phi)
-                return v
-
-            def run(xs):
-                todo = [tuple(np.round(x, 12)) for x in xs]
-                new = [x for x in dict.fromkeys(todo) if x not in cache]
-                for x, r in zip(new, runner.map([(spec_text, spec_path, values_at(x), plan) for x in new])):
-                    cache[x] = np.array(r["residual"]["series"])
-                runs[0] += len(new)
-                return [cache[x] for x in todo]
-
-            def jac(x):
-                return box_jacobian(run, x)
-
-            # the start: the best of the held value before's re-fit (the
-            # continuation), the curvature's profile trace (the others'
-            # Gauss-Newton optimum with this one held) and the best search
-            # trial at this held value (the valley need not be straight)
-            starts = [np.clip(x, 0.0, 1.0) for x in x0]
-            f0 = run(starts)
-            x0 = starts[min(range(len(starts)), key=lambda i: (float(np.mean(f0[i] ** 2)), i))]
-            if others:
-                least_squares(lambda x: run([x])[0], x0, jac=jac, bounds=(0.0, 1.0),
-                              method="trf", x_scale=1.0, max_nfev=PROFILE_NFEV)
-            x, f = min(cache.items(), key=lambda kv: (float(np.mean(kv[1] ** 2)), kv[0]))
-            return np.array(x), math.sqrt(float(np.mean(f ** 2)))
-
-        x_best = np.array([u_best[j] for j, _ in others])
         i_k = [j for j, _ in dims].index(k)
         io = [i for i, (j, _) in enumerate(dims) if j != k]
+        x_best = others_u(k, best["values"])
 
         def trace(u_k):
             if inv is None or inv[i_k][i_k] <= 0:
                 return []
             return [x_best + np.array([inv[i][i_k] for i in io]) / inv[i_k][i_k] * (u_k - u_best[k])]
 
-        def nearest(u_k):
-            near = [d for d in done if abs(_to_unit(k, d["values"][k], plo, phi) - u_k) <= PROFILE_STEP / 2]
-            if not near:
-                return []
-            d = min(near, key=lambda d: (d["residual"]["total"], d["number"]))
-            return [np.array([_to_unit(j, d["values"][j], lo, hi) for j, (lo, hi) in others])]
-        points = [(u_best[k], best["residual"]["total"])]
-        ends = {}
         for side in (-1, 1):
-            walked, x0, u, out_run = [points[0]], x_best, u_best[k], 0
+            w, x0, u, out_run = [(u_best[k], best["residual"]["total"])], x_best, u_best[k], 0
             while out_run <= PROFILE_PAST and (u < 1.0 if side > 0 else u > 0.0):
                 u = min(max(u + side * PROFILE_STEP, 0.0), 1.0)
-                x0, r = refit(u, [x0] + trace(u) + nearest(u))
-                walked.append((u, r))
+                x0, r = refit(k, u, [x0] + trace(u) + nearest(k, u, among=searched))
+                w.append((u, r))
                 out_run = out_run + 1 if r > threshold else 0
-            inside = max(i for i, (_, r) in enumerate(walked) if r <= threshold or i == 0)
-            if inside + 1 < len(walked):
+            walked[(k, side)] = w
+    # second pass, once every profile has walked: a held value left over
+    # threshold is re-fitted from the best run any profile made near it,
+    # where that run is better than the point's own re-fit
+    for (k, side), w in walked.items():
+        for i in range(1, len(w)):
+            u, r = w[i]
+            if r <= threshold:
+                continue
+            start = nearest(k, u, below=r)
+            if start:
+                _, r2 = refit(k, u, start)
+                if r2 < r:
+                    w[i] = (u, r2)
+    out = {}
+    for k, (plo, phi) in dims:
+        if k not in keys:
+            continue
+        ends, points = {}, [(u_best[k], best["residual"]["total"])]
+        for side in (-1, 1):
+            w = walked[(k, side)]
+            inside = max(i for i, (_, r) in enumerate(w) if r <= threshold or i == 0)
+            if inside + 1 < len(w):
                 # the edge: where the profile crosses threshold between the held values
-                (u0, r0), (u1, r1) = walked[inside], walked[inside + 1]
+                (u0, r0), (u1, r1) = w[inside], w[inside + 1]
                 ends[side] = u0 + (u1 - u0) * (threshold - r0) / (r1 - r0) if r1 > r0 and threshold > r0 else u0
             else:
-                ends[side] = walked[-1][0]
-            points += walked[1:]
+                ends[side] = w[-1][0]
+            points += w[1:]
         points.sort()
         out[k] = {"interval": (_from_unit(k, ends[-1], plo, phi), _from_unit(k, ends[1], plo, phi)),
-                  "points": [(_from_unit(k, u, plo, phi), r) for u, r in points], "runs": runs[0]}
+                  "points": [(_from_unit(k, u, plo, phi), r) for u, r in points], "runs": runs.get(k, 0)}
     return out
 
 
@@ -1075,7 +1148,11 @@ def plan_stages(spec_text, spec_path, model, ref, dims, trials, seed, runner, ti
         return whole
     n1 = max(8, int(round(trials * STAGE1_SHARE)))
     return [{"ref": early, "dims": dims, "keys": [k for k, _ in motor], "trials": n1, "polish": (DET_POLISH_SHARE, DET_STARTS),
-             "profile": [k for k, _ in motor],
+             # every value profiled, not the motor constants only: the CoM and the floor friction lie along
+             # the same valley (the second hidden robot: floor friction ~ CoM y +0.58, ~ stall torque +0.57),
+             # whose length a curvature at the best does not see (its floor friction's [0.405, 0.502]
+             # missed the truth's 0.4, docs/twin.md)
+             "profile": [k for k, _ in dims],
              "what": f"stage 1: all {len(dims)} values on the legs over {early['t'][0]:.2f}-"
                      f"{early['end_s']:.2f} s, before the IMU noise reaches them; the {len(motor)} motor "
                      "constants taken from here (and any other value it pins down more narrowly than stage 2)"},
