@@ -17,7 +17,7 @@ from . import tunables as tunables_mod
 from .diag import Diagnostics
 from .model import LEGS, Imu, Leg, ModeChange, Model, Param, Pid, State, Telemetry, Transition
 from . import wifi as wifi_mod
-from .protocol import TX_RING_BYTES, frame_bytes, messages
+from .protocol import EEPROM_MAX_PARAMS, TX_RING_BYTES, frame_bytes, messages
 from .schema import MISSING, F, check_map, check_value, near, unknown_key
 from . import yamlsrc
 from .yamlsrc import LList, LMap
@@ -1151,6 +1151,14 @@ def validate(doc, diag: Diagnostics, path: str):
             tunables, kparams = tunables_mod.finish(
                 p, tun_raw, consts, states, legs, fixed,
                 lambda t, off: _guard_pos(p, t.pos, t.when, off))
+            if len(fixed) + len(kparams) > EEPROM_MAX_PARAMS:
+                # the device keeps every run-time parameter in one EEPROM
+                # slot (w2r_store.h); past it the firmware would not build
+                first = [t for t in tunables if t.slot >= 0][EEPROM_MAX_PARAMS - len(fixed)]
+                p.diag.error(first.range_pos, f"tunables.{first.name} is one run-time parameter too many: the "
+                             f"firmware keeps at most {EEPROM_MAX_PARAMS} ({len(fixed)} fixed, so "
+                             f"{EEPROM_MAX_PARAMS - len(fixed)} constants or targets), and this spec tunes "
+                             f"{len(kparams)}; tune fewer")
         # model checks over a partial graph would only echo the errors above
         if len(states) == len(raw_states) and len(diag.errors) == n_errors:
             _model_checks(p, states, uprights, clean, mode_names)

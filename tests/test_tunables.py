@@ -132,6 +132,14 @@ T_CORPUS = [
      "constant 'omega_G' would hide the guard word or signal 'omega_G'"),
     ("constant-not-number", "  t_S1_rest: 1.0  ", "  t_S1_rest: soon  ", "soon", "constants.t_S1_rest must be a number"),
     ("bare-constant-guard", '"theta_G < theta_S3"', '"theta_S3"', "theta_S3\"", "not a bare value"),
+    # 13 fixed parameters and 11 tuned: one more fits the device's EEPROM
+    # slot (25), the second is refused at its range (the firmware's
+    # static_assert used to be the first to notice)
+    ("one-run-time-parameter-too-many", "  gaits.roll.states.R1.targets.rear: [5, 45]\n",
+     "  gaits.roll.states.R1.targets.rear: [5, 45]\n  gaits.roll.states.R1.targets.front: [0, 20]\n"
+     "  gaits.roll.states.R2.targets.front: [0, 30]\n", "R2.targets.front: |[0, 30]",
+     "tunables.gaits.roll.states.R2.targets.front is one run-time parameter too many: the firmware keeps at "
+     "most 25 (13 fixed, so 12 constants or targets), and this spec tunes 13; tune fewer"),
 ]
 
 
