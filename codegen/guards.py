@@ -444,9 +444,6 @@ def never_holds(tree, signals: dict) -> str | None:
         lo2 = lit + (1 if op == ">" else 0)
         return {key: (max(lo, lo2), hi, s)}
 
-    def describe(key, s):
-        return f"{key.replace('abs:', 'abs(') + (')' if key.startswith('abs:') else '')} ranges over [{s.lo:g}, {s.hi:g}] {s.unit}"
-
     atoms = [tree] if isinstance(tree, Cmp) else (list(tree.args) if isinstance(tree, BoolOp) and tree.op == "and" else [])
     merged: dict = {}
     for a in atoms:
@@ -460,11 +457,20 @@ def never_holds(tree, signals: dict) -> str | None:
             if lo > hi:
                 if key.startswith("="):
                     return f"{key[1:]} cannot equal two different values at once"
-                return f"the conditions on {key.replace('abs:', 'abs(') + (')' if key.startswith('abs:') else '')} cannot all hold ({describe(key, s)})"
+                return f"the conditions on {key.replace('abs:', 'abs(') + (')' if key.startswith('abs:') else '')} cannot all hold ({_range_text(s, key.startswith('abs:'))})"
     return None
 
 
 _MIRROR = {"<": ">", "<=": ">=", ">": "<", ">=": "<="}
+
+
+def _range_text(sig, of_abs: bool) -> str:
+    """What a signal (or its abs) ranges over, in physical units: abs of
+    [-180, 180] is [0, 180]."""
+    unit = f" {sig.unit}" if sig.unit else ""
+    if of_abs:
+        return f"abs({sig.name}) ranges over [0, {max(abs(sig.lo), abs(sig.hi)):g}]{unit}"
+    return f"{sig.name} ranges over [{sig.lo:g}, {sig.hi:g}]{unit}"
 
 
 def _signal_first(cmp):
@@ -507,5 +513,4 @@ def always_holds(tree, signals: dict) -> str | None:
     holds = {"<": hi < lit, "<=": hi <= lit, ">": lo > lit, ">=": lo >= lit}[op]
     if not holds:
         return None
-    shown = f"abs({name})" if isinstance(target, Abs) else name
-    return f"{shown} ranges over [{sig.lo:g}, {sig.hi:g}] {sig.unit}, all of it {op} {lit / sig.scale:g}".rstrip()
+    return f"{_range_text(sig, isinstance(target, Abs))}, all of it {op} {lit / sig.scale:g}"

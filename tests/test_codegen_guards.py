@@ -138,7 +138,46 @@ def test_never_holds_at_the_range_boundaries(text, reason):
     ("front_reached and theta_G < -100 and theta_G > 100",
      "the conditions on theta_G cannot all hold (theta_G ranges over [-180, 180] deg)"),
     ("abs(theta_G) > 100 and abs(theta_G) < 50",
-     "the conditions on abs(theta_G) cannot all hold (abs(theta_G) ranges over [-180, 180] deg)"),
+     "the conditions on abs(theta_G) cannot all hold (abs(theta_G) ranges over [0, 180] deg)"),
+    ("mode == walk and mode == roll", "mode cannot equal two different values at once"),
+    ("theta_G == front_deg", None),     # two signals: no range to hold it against
+    ("rolls > 5 and rolls < 3", "the conditions on rolls cannot all hold (rolls ranges over [-32768, 32767] count)"),
 ])
 def test_never_holds_names_the_signal_whose_conditions_conflict(text, message):
     assert guards.never_holds(guards.compile_guard(text, SIG, MODES).tree, SIG) == message
+
+
+@pytest.mark.parametrize("text,reason", [
+    # t_state ranges over [0, inf] s, theta_G over [-180, 180] deg (x100
+    # native): each comparison at its bound, one native count either side
+    ("t_state >= 0", "t_state ranges over [0, inf] s, all of it >= 0"),
+    ("t_state >= -1", "t_state ranges over [0, inf] s, all of it >= -1"),
+    ("-1 < t_state", "t_state ranges over [0, inf] s, all of it > -1"),
+    ("t_state > 0", None),
+    ("theta_G <= 180", "theta_G ranges over [-180, 180] deg, all of it <= 180"),
+    ("theta_G < 180", None),
+    ("theta_G < 180.01", "theta_G ranges over [-180, 180] deg, all of it < 180.01"),
+    ("theta_G >= -180", "theta_G ranges over [-180, 180] deg, all of it >= -180"),
+    ("theta_G > -100", None),
+    ("theta_G > -1", None),
+    ("abs(theta_G) >= 0", "abs(theta_G) ranges over [0, 180] deg, all of it >= 0"),
+    ("abs(theta_G) > 0", None),
+    ("abs(theta_G) <= 180", "abs(theta_G) ranges over [0, 180] deg, all of it <= 180"),
+    ("true", "it is the constant true"),
+    ("false", None),
+    ("t_state >= 0 or theta_G > 10", "t_state ranges over [0, inf] s, all of it >= 0"),
+    ("theta_G > 10 or t_state >= 0", "t_state ranges over [0, inf] s, all of it >= 0"),
+    ("t_state >= 0 and theta_G > 10", None),
+    ("t_state >= 0 and theta_G <= 180",
+     "t_state ranges over [0, inf] s, all of it >= 0; theta_G ranges over [-180, 180] deg, all of it <= 180"),
+    ("theta_G < front_deg", None), ("mode == walk", None), ("rolling_back", None),
+])
+def test_always_holds_at_the_range_boundaries(text, reason):
+    # the error that a guard leading back to its own state, or ahead of
+    # others, always holds (validate.py) says why in these words
+    assert guards.always_holds(guards.compile_guard(text, SIG, MODES).tree, SIG) == reason
+
+
+def test_always_holds_of_a_name_that_is_no_signal_is_none():
+    # validation reports the unknown name; this check must not trip on it
+    assert guards.always_holds(guards.parse("nosuch >= 0"), SIG) is None
