@@ -48,7 +48,8 @@ TARGETS = {
     "framing": ("host/framing.py", ["tests/test_host_framing.py"]),
     # (test_codegen_corpus and test_spec_extends cover it too, at 30-70 s a run)
     "validate": ("codegen/validate.py", ["tests/test_codegen_invalid.py", "tests/test_codegen_bounds.py", "tests/test_codegen_guards.py",
-                                         "tests/test_codegen_rounding.py", "tests/test_modes.py"]),
+                                         "tests/test_codegen_rounding.py", "tests/test_modes.py",
+                                         "tests/test_tunables.py::test_invalid_tunables"]),
 }
 
 CHILD_TIMEOUT_S = 60     # a mutant's test run; cosmic-ray's own time-out is twice this

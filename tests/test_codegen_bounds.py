@@ -118,6 +118,8 @@ BOUNDS = [
     ("no-load-rpm-zero", [("  no_load_rpm: 60", "  no_load_rpm: 0 ")], [("no_load_rpm: |0", "plant.no_load_rpm = 0 rpm is out of range (0, inf)")]),
     ("viscous-negative", [("  viscous_nms: 1.0e-3", "  viscous_nms: -0.5  ")],
      [("viscous_nms: |-0.5", "plant.viscous_nms = -0.5 N m s is out of range [0, inf)")]),
+    ("leg-inertia-zero", [("  leg_inertia_kgm2: 3.0e-5", "  leg_inertia_kgm2: 0     ")],
+     [("leg_inertia_kgm2: |0", "plant.leg_inertia_kgm2 = 0 kg m^2 is out of range (0, inf)")]),
     ("stop-stiffness-zero", [("  stop_stiffness_nm_per_rad: 100", "  stop_stiffness_nm_per_rad: 0  ")],
      [("stop_stiffness_nm_per_rad: |0", "plant.stop_stiffness_nm_per_rad = 0 N m/rad is out of range (0, inf)")]),
     ("contact-timeconst-low", [("  contact_timeconst_s: 0.005", "  contact_timeconst_s: 0.0004")],
@@ -264,6 +266,9 @@ ERRORS = [
     # standing still may take half of the time-out, no more
     ("homing-still-over-half", [("  still_s: 0.15 ", "  still_s: 1.6  ")],
      [("still_s: |1.6", "homing.still_s = 1.6 s is more than half of homing.timeout_s = 3 s")]),
+    # and 5 s at most, whatever the time-out
+    ("homing-still-over-5", [("  still_s: 0.15 ", "  still_s: 5.01 "), ("  timeout_s: 3.0 ", "  timeout_s: 20  ")],
+     [("still_s: |5.01", "homing.still_s = 5.01 s is out of range [0.01, 5]")]),
     ("entry-of-two-actions", [("entry: [{inc: rolls}]", "entry: [{inc: rolls, reset: rolls}]")],
      [("{inc: rolls, reset", "gaits.roll.states.S3.entry[0] must be one action: {inc: COUNTER} or {reset: COUNTER}")]),
     ("entry-not-a-mapping", [("entry: [{inc: rolls}]", "entry: [5]")],
@@ -387,6 +392,7 @@ def test_one_root_error(tmp_path, default_spec_text, case):
 VALID = [
     ("baud-250000", [("  baud: 115200", "  baud: 250000")]),
     ("homing-still-half-the-timeout", [("  still_s: 0.15 ", "  still_s: 1.5  ")]),
+    ("homing-still-5", [("  still_s: 0.15 ", "  still_s: 5    "), ("  timeout_s: 3.0 ", "  timeout_s: 20  ")]),
     # two negative axes: forward -y x up -z = +x
     ("mounting-two-negative-axes", [("    forward: +y", "    forward: -y"), ("    up: +z", "    up: -z")]),
     ("state-name-32", [rename_state_c("C" * 32)]),

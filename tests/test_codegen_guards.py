@@ -18,6 +18,9 @@ def ev(text, **values):
 def test_units_are_lowered():
     c = guards.compile_guard("theta_G < -30.5 and t_state > 0.25", SIG, MODES)
     assert "s.theta_G < -3050L" in c.cxx and "s.t_state > 250L" in c.cxx
+    # each signal's native unit: centidegrees (per second), ms, counts
+    c = guards.compile_guard("abs(omega_G) < 20 and front_deg > 1.5 and rolls > 3", SIG, MODES)
+    assert "2000L" in c.cxx and "s.leg_deg[0] > 150L" in c.cxx and "s.counters[0] > 3L" in c.cxx, c.cxx
     assert c.roundings == ()
 
 
