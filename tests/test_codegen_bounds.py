@@ -266,6 +266,19 @@ ERRORS = [
     # standing still may take half of the time-out, no more
     ("homing-still-over-half", [("  still_s: 0.15 ", "  still_s: 1.6  ")],
      [("still_s: |1.6", "homing.still_s = 1.6 s is more than half of homing.timeout_s = 3 s")]),
+    # a change to the stop gait first in the list does not end the check of
+    # the transitions after it
+    ("mode-change-after-a-stop", [('{to: C, when: "rear_reached or t_state > 0.4"}',
+                                   '{to: C, when: "rear_reached or t_state > 0.4"}\n          - {to: STOP, when: "t_state > 9"}'
+                                   '\n          - {to: S1, when: "mode == roll"}')],
+     [('{to: STOP, when: "t_state > 9"}\n          - {to: S1, when: |"mode == roll"}',
+       "mode change walk -> roll from 'B' must leave from the upright state 'A' (gaits.walk.upright)")]),
+    # a program step whose guard does not parse: its error, and the next
+    # step's (unreachable behind it), both
+    ("program-after-a-broken-guard", program('{to: roll, when: "t_mode >"}', '{to: walk, when: "t_mode > 2"}'),
+     [('t_mode >|"}', "modes.program[0].when: the guard ended where a value was expected"),
+      ('|{to: walk, when: "t_mode > 2"}', "modes.program[1] is unreachable: modes.program[0] has no valid guard, "
+                                          "so the program never gets here")]),
     # and 5 s at most, whatever the time-out
     ("homing-still-over-5", [("  still_s: 0.15 ", "  still_s: 5.01 "), ("  timeout_s: 3.0 ", "  timeout_s: 20  ")],
      [("still_s: |5.01", "homing.still_s = 5.01 s is out of range [0.01, 5]")]),
@@ -393,13 +406,25 @@ VALID = [
     ("baud-250000", [("  baud: 115200", "  baud: 250000")]),
     ("homing-still-half-the-timeout", [("  still_s: 0.15 ", "  still_s: 1.5  ")]),
     ("homing-still-5", [("  still_s: 0.15 ", "  still_s: 5    "), ("  timeout_s: 3.0 ", "  timeout_s: 20  ")]),
+    # homing toward the closed stops: stop_deg is range_deg[0], the range's own end
+    ("homing-to-the-lower-end", [("  direction: open ", "  direction: close"),
+                                 ("  stop_deg: {front: 45, rear: 45}", "  stop_deg: {front: -10, rear: -10}")]),
     # two negative axes: forward -y x up -z = +x
     ("mounting-two-negative-axes", [("    forward: +y", "    forward: -y"), ("    up: +z", "    up: -z")]),
+    # forward +z x up +x = +y: the cross product's middle term
+    ("mounting-forward-z-up-x", [("    forward: +y", "    forward: +z"), ("    up: +z", "    up: +x"),
+                                 ("    pitch: +x", "    pitch: +y")]),
     ("state-name-32", [rename_state_c("C" * 32)]),
     ("optional-fields-left-out", OPTIONAL_LEFT_OUT),
     # a counter only the program reads is read: no "never read" warning
     ("counter-read-by-the-program-only", [("  counters: [rolls, recoveries, steps]", "  counters: [rolls, recoveries]")]
      + program('{to: roll, when: "steps > 3"}', initial="walk")),
+    # rolls counts in S3, reached from STOP by a guard that holds for sure
+    # while roll is requested and never while stop is ('mode == roll or
+    # false'): the program's guard on rolls can hold
+    ("program-past-an-or-guard", [('          - {to: S1, when: "mode == roll"}',
+                                   '          - {to: S1, when: "mode == roll or false"}')]
+     + program('{to: roll, when: "t_mode > 0.1"}', '{to: stop, when: "rolls > 3"}')),
     ("default-masses-at-the-total", [_cut("  masses_kg:", "\nmotor_driver:"), ("  mass_kg: 0.373 ", "  mass_kg: 0.18  ")]),
     ("targets-at-int16", [("    counts_per_rev: 9818    #", "    counts_per_rev: 524272  #")]),
     ("battery-at-driver-maximum", [("  battery_v: 7.4 ", "  battery_v: 13.5"), ("    estimate: [6.8, 8.4]", "    estimate: [6.8, 13.5]")]),

@@ -21,6 +21,10 @@ def test_units_are_lowered():
     # each signal's native unit: centidegrees (per second), ms, counts
     c = guards.compile_guard("abs(omega_G) < 20 and front_deg > 1.5 and rolls > 3", SIG, MODES)
     assert "2000L" in c.cxx and "s.leg_deg[0] > 150L" in c.cxx and "s.counters[0] > 3L" in c.cxx, c.cxx
+    # the untethered program's clock, in ms
+    from w2r.codegen.validate import program_signals
+    c = guards.compile_guard("t_mode > 0.5", program_signals(["rolls"]), MODES)
+    assert "s.t_mode > 500L" in c.cxx, c.cxx
     assert c.roundings == ()
 
 

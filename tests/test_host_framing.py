@@ -12,7 +12,7 @@ from w2r.codegen.protocol import crc16 as crc16_bitwise
 from w2r.codegen.protocol import layout_dict
 from w2r.host import framing
 from w2r.host.framing import (Encoder, FrameDecoder, bod_text, encode_frame, format_frame, imu_pacing_text,
-                              reset_cause_text, unpack)
+                              params_source_text, reset_cause_text, unpack)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LAYOUT = layout_dict(load_spec(os.path.join(ROOT, "gait.yaml")))
@@ -169,6 +169,16 @@ def test_imu_pacing_and_reset_cause_text():
     assert imu_pacing_text({}, 0) == "imu ?0"
     assert [reset_cause_text(LAYOUT, f) for f in (0, 1, 1 | 8 | 32, 16, 64)] == [
         "unknown", "power_on", "power_on+watchdog+updi", "software", "0x40"]
+
+
+def test_params_source_text_at_both_ends_of_the_table():
+    # the identify frame's params byte: each known source by its words, one
+    # past either end of the layout's table by its number
+    assert [params_source_text(LAYOUT, k) for k in (-1, 0, 1, 2, 3, 4)] == [
+        "params source -1", "params from spec", "params from eeprom",
+        "a saved set was ignored: it was saved by firmware built from another spec",
+        "a saved set was ignored: its CRC does not match", "params source 4"]
+    assert params_source_text({}, 0) == "params source 0"
 
 
 def _event(seq=0):
