@@ -553,3 +553,29 @@ def test_255_transitions_pass_validation(tmp_path, default_spec_text):
     spec = tmp_path / "gait.yaml"
     spec.write_text(apply(default_spec_text, [lambda t: t.replace(*_transitions(255 - _other_transitions(t)), 1)]))
     assert sum(len(st.transitions) for st in load_spec(str(spec)).states) == 255
+
+
+@pytest.mark.parametrize("total", [255, 256])
+def test_entry_actions_up_to_255(tmp_path, default_spec_text, total):
+    """A spec's entry actions are indexed by a byte: 255 pass validation,
+    the 256th is one sentence at its place."""
+    others = sum(len(st.entry) for st in load_spec(str(_write(tmp_path / "base", default_spec_text))).states)
+    old = "        entry: [{inc: rolls}]\n"
+    assert default_spec_text.count(old) == 1
+    extra = total - others + 1      # S3's own action is among the others
+    text = default_spec_text.replace(old, "        entry: [" + ", ".join(["{inc: rolls}"] * extra) + "]\n")
+    if total == 255:
+        assert sum(len(st.entry) for st in load_spec(str(_write(tmp_path / "ok", text))).states) == 255
+        return
+    spec, out, r = run(tmp_path, text)
+    assert r.returncode == 2 and not out.exists(), r.stderr
+    errors = [d for d in diagnostics(spec, r.stderr) if not d[2].startswith("warning: ")]
+    # counted in the spec's order: the 256th is walk's A's, after roll's states
+    assert [e[2] for e in errors] == ["gaits.walk.states.A.entry[0] is one action too many: a spec has at "
+                                      "most 255 entry actions (their indices are bytes)"], r.stderr
+
+
+def _write(d, text):
+    d.mkdir()
+    (d / "gait.yaml").write_text(text)
+    return d / "gait.yaml"
