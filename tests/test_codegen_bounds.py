@@ -425,6 +425,9 @@ VALID = [
     ("program-past-an-or-guard", [('          - {to: S1, when: "mode == roll"}',
                                    '          - {to: S1, when: "mode == roll or false"}')]
      + program('{to: roll, when: "t_mode > 0.1"}', '{to: stop, when: "rolls > 3"}')),
+    # a section of a kind other than a mapping (scenarios: a list): checked
+    # as what it is, not as a mapping
+    ("scenarios-a-list", [("\ngaits:\n", "\nscenarios:\n  - flat\n  - friction=0.6\n\ngaits:\n")]),
     ("default-masses-at-the-total", [_cut("  masses_kg:", "\nmotor_driver:"), ("  mass_kg: 0.373 ", "  mass_kg: 0.18  ")]),
     ("targets-at-int16", [("    counts_per_rev: 9818    #", "    counts_per_rev: 524272  #")]),
     ("battery-at-driver-maximum", [("  battery_v: 7.4 ", "  battery_v: 13.5"), ("    estimate: [6.8, 8.4]", "    estimate: [6.8, 13.5]")]),
