@@ -29,13 +29,14 @@ def verb_of(args):
     return next((str(a) for a in args if not str(a).startswith("-")), None)
 
 
-def run(*args, timeout=60, cwd=None):
+def run(*args, timeout=60, cwd=None, env=None):
     """`w2r-host ARGS` in ROOT (or cwd) as a CompletedProcess. timeout only
-    bounds a process: the file verbs run here and do not wait on anything."""
+    bounds a process: the file verbs run here and do not wait on anything.
+    env: the process's whole environment (default this one's)."""
     if verb_of(args) in FILE_VERBS:
         from w2r.host.cli import main
-        return run_main(main, args, cwd=cwd or ROOT, prog="w2r-host")
-    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=cwd or ROOT)
+        return run_main(main, args, cwd=cwd or ROOT, env=env, prog="w2r-host")
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=cwd or ROOT, env=env)
 
 
 class Background:

@@ -130,10 +130,14 @@ def test_device_from_another_spec_is_refused(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     hil_serve(os.path.join(REC, "upright.csv"), spec=str(other), speed=SPEED, loop=True, link=link)
     csv_path = tmp_path / "x.csv"
-    r = run("monitor", link, "--spec", SPEC, "--plain", "--csv", csv_path, "--duration", 20)
-    assert r.returncode == 1
+    # A layout cache that has never seen other.yaml: the worker's own may
+    # (the serve's first build of it runs w2r-codegen, which stores its
+    # layout), and then the device's hash would rightly win (test_host_layouts)
+    fresh = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "fresh-cache"))
+    r = run("monitor", link, "--spec", SPEC, "--plain", "--csv", csv_path, "--duration", 20, env=fresh)
+    assert r.returncode == 1, r.stderr
     want = layout_dict(load_spec(str(other)))["spec_hash"]
-    # (no layout of that hash in the tests' cache: nothing here matches it)
+    # (no layout of that hash in that cache: nothing here matches it)
     assert f"spec with hash 0x{want:08x}" in r.stderr and f"is 0x{LAYOUT['spec_hash']:08x}" in r.stderr
     assert "w2r-codegen" in r.stderr and "--spec" in r.stderr and "flash" not in r.stderr
     assert not csv_path.exists() and r.stdout == ""
