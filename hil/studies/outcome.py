@@ -52,14 +52,15 @@ def run_figures(result, model) -> dict:
 # eq. (4)-(5)'s cost of transport (the paper's, from duty and leg rate), the
 # cost of transport from the twin's modelled electrical power (issue 25's
 # acceptance figure; None without a power_w column), or the speed.
-OBJECTIVES = {"cot": "cot", "cot_power": "cot_power", "speed": "speed_m_s"}
+# objective: (the run figure it reads, whether lower is better)
+OBJECTIVES = {"cot": ("cot", True), "cot_power": ("cot_power", True), "speed": ("speed_m_s", False)}
 
 
 def objective_key(objective: str) -> str:
     """The run_figures key an objective reads."""
-    return OBJECTIVES[objective]
+    return OBJECTIVES[objective][0]
 
 
 def minimises(objective: str) -> bool:
     """True for the costs of transport (lower is better), False for speed."""
-    return objective != "speed"
+    return OBJECTIVES[objective][1]
