@@ -242,3 +242,18 @@ def test_a_failed_robust_trial_tells_the_sampler_how_many_members_failed():
         told = [_penalty(trial(bad), objective) for bad in (1, 8, 15)]
         assert worse(told) == told[-1] and len(set(told)) == 3, (objective, told)
         assert told == sorted(told, reverse=objective == "speed")
+
+
+def test_an_ensemble_leaves_nothing_in_the_temporary_folder(tmp_path):
+    # A real process: the spec's private copy goes when the process ends.
+    import subprocess
+    import sys
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    env = dict(os.environ, TMPDIR=str(scratch))
+    r = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--physics", "--gait", SPEC, "--mode", "roll",
+                        "--ensemble", "2", "--workers", "1", "--duration", "0.5",
+                        "--csv", str(tmp_path / "m.csv")], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "ensemble of 2 twin runs" in r.stdout
+    assert sorted(os.listdir(scratch)) == []

@@ -24,11 +24,13 @@ band and range over the members.
 """
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import hashlib
 import math
 import os
 import random
+import shutil
 import tempfile
 import threading
 
@@ -150,6 +152,9 @@ def _spec_here(spec_text, spec_name):
     if key not in _SPECS:
         from w2r.codegen import load_spec
         d = tempfile.mkdtemp(prefix="w2r-ensemble-")
+        # The emulator reads the file for as long as the process runs; a
+        # tune or an ensemble in a loop must not leave one folder each.
+        atexit.register(shutil.rmtree, d, True)
         path = os.path.join(d, os.path.basename(spec_name) or "gait.yaml")
         with open(path, "w", encoding="utf-8") as fh:
             fh.write(spec_text)
