@@ -423,6 +423,10 @@ def parser():
     ens.add_argument("--nominal", action="store_true",
                      help="--ensemble: keep the spec's values; draw only the noise seeds, start pitches and "
                           "step positions")
+    ens.add_argument("--attribute", action="store_true",
+                     help="--ensemble: also fit each figure of the successful members on their draws and name the "
+                          "estimates that move it most, with the fit's figure at the spec's own values "
+                          "(needs 2 successful members per drawn estimate, plus 2)")
     ens.add_argument("--workers", type=int, metavar="K",
                      help="number of local worker processes (default: the machine's cores; 1 runs in this process)")
     ens.add_argument("--scheduler", metavar="tcp://HOST:PORT",
@@ -602,6 +606,8 @@ def _study(args):
             raise UsageError("--ensemble N and --sensitivity are two studies: give one")
         if args.nominal and not args.ensemble:
             raise UsageError("--nominal belongs to --ensemble N")
+        if args.attribute and (not args.ensemble or args.nominal):
+            raise UsageError("--attribute fits the draws of an --ensemble N (without --nominal, nothing is drawn)")
         for name in ("fault", "set", "film", "leg_start"):
             if getattr(args, name):
                 raise UsageError("--%s is not varied by an ensemble (give it to a single run)"
@@ -643,8 +649,9 @@ def _main(argv=None):
     try:
         if args.verb == "run" and (args.ensemble or args.sensitivity):
             return _study(args)
-        if args.verb == "run" and (args.workers is not None or args.scheduler or args.figure or args.nominal):
-            raise UsageError("--workers, --scheduler, --figure and --nominal belong to --ensemble N or "
+        if args.verb == "run" and (args.workers is not None or args.scheduler or args.figure or args.nominal
+                                   or args.attribute):
+            raise UsageError("--workers, --scheduler, --figure, --nominal and --attribute belong to --ensemble N or "
                              "--sensitivity")
         if not args.physics:
             for name in ("friction", "slope_deg", "step", "imu_noise", "loop_cost") + (

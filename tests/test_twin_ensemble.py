@@ -87,7 +87,8 @@ def roll_ensemble(tmp_path_factory):
     out = []
     for k in range(2):
         r = hil_run("--physics", "--gait", SPEC, "--mode", "roll", "--ensemble", "3", "--workers", "1",
-                    "--seed", "5", "--duration", "3", "--csv", d / f"m{k}.csv", "--figure", d / f"b{k}.png")
+                    "--seed", "5", "--duration", "3", "--csv", d / f"m{k}.csv", "--figure", d / f"b{k}.png",
+                    *(["--attribute"] if k else []))
         assert r.returncode == 0, r.stderr
         out.append(r)
     return d, out
@@ -95,7 +96,8 @@ def roll_ensemble(tmp_path_factory):
 
 def test_an_ensemble_is_deterministic_for_its_seed(roll_ensemble):
     d, (a, b) = roll_ensemble
-    assert a.stdout == b.stdout
+    # b asked for --attribute too: its report is a's, then that section.
+    assert b.stdout.startswith(a.stdout)
     assert (d / "m0.csv").read_bytes() == (d / "m1.csv").read_bytes()
     assert (d / "b0.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "ensemble of 3 twin runs" in a.stdout and "success: " in a.stdout
@@ -145,6 +147,10 @@ def test_member_draws_depend_only_on_the_seed_and_their_index():
      "--scheduler tcp://127.0.0.1:1: cannot reach the Dask scheduler"),
     (["--physics", "--mode", "roll", "--ensemble", "2", "--nominal", "--sensitivity"], "two studies"),
     (["--physics", "--mode", "roll", "--ensemble", "2", "--fault", "imu-absent"], "--fault is not varied"),
+    (["--physics", "--mode", "roll", "--sensitivity", "--attribute"], "--attribute fits the draws of an --ensemble N"),
+    (["--physics", "--mode", "roll", "--ensemble", "2", "--nominal", "--attribute"],
+     "without --nominal, nothing is drawn"),
+    (["--physics", "--mode", "roll", "--attribute"], "--attribute belong to --ensemble N"),
 ])
 def test_ensemble_usage_errors_are_one_sentence_and_write_nothing(tmp_path, args, message):
     out = tmp_path / "m.csv"
@@ -257,3 +263,43 @@ def test_an_ensemble_leaves_nothing_in_the_temporary_folder(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "ensemble of 2 twin runs" in r.stdout
     assert sorted(os.listdir(scratch)) == []
+
+
+def test_attribute_on_too_few_members_says_how_many_it_needs(roll_ensemble):
+    _, (a, b) = roll_ensemble
+    extra = b.stdout[len(a.stdout):]
+    n = len(ensemble.drawn_keys(load_spec(SPEC)))
+    assert extra.startswith("what moves the figures over the ")
+    assert f"{n} estimates need at least {2 * (n + 1)} (--ensemble more members)" in extra
+
+
+def test_attribute_recovers_a_known_dependence_and_the_figure_at_the_spec_s_values():
+    from w2r.hil.studies import attribution
+    keys = ["a", "b", "c"]
+    iv = {"a": (0.0, 2.0), "b": (10.0, 20.0), "c": (-1.0, 1.0)}
+    nominal = {"a": 0.5, "b": 10.0, "c": 0.0}
+    members, runs = [], []
+    for i in range(12):
+        v = {"a": (i % 3) * 1.0, "b": 10.0 + (i * 7 % 11), "c": ((i * 5) % 9) / 4.0 - 1.0}
+        members.append({"values": v})
+        # speed rises 0.2 m/s over a's interval, falls 0.1 over b's; c does nothing.
+        # The CoT from power doubles over b's interval, halves over c's.
+        runs.append({"ok": i != 11, "speed_m_s": 0.3 + 0.1 * v["a"] - 0.01 * (v["b"] - 10.0),
+                     "s_per_cycle": None, "cot": 1.0,
+                     "cot_power": 0.4 * 2.0 ** ((v["b"] - 10.0) / 10.0) * 0.5 ** ((v["c"] + 1.0) / 2.0)})
+    runs[11]["speed_m_s"] = 99.0      # a failed member is not fitted
+    f = attribution.fit(runs, members, keys, iv, nominal)
+    r2, effects, at, _ = f["speed_m_s"]
+    assert r2 == pytest.approx(1.0)
+    assert dict(effects)["a"] == pytest.approx(0.2) and dict(effects)["b"] == pytest.approx(-0.1)
+    assert dict(effects)["c"] == pytest.approx(0.0, abs=1e-9)
+    assert [k for k, _ in effects][:2] == ["a", "b"]
+    assert at == pytest.approx(0.3 + 0.05)
+    r2, effects, at, _ = f["cot_power"]
+    assert dict(effects)["b"] == pytest.approx(2.0) and dict(effects)["c"] == pytest.approx(0.5)
+    assert at == pytest.approx(0.4 * 0.5 ** 0.5)
+    assert f["s_per_cycle"] is None
+    t = attribution.text(runs, members, keys, iv, nominal)
+    assert "speed (m/s): R^2 1.00; a +0.200; b -0.100" in t
+    assert "at the spec's values the fit gives 0.350" in t
+    assert "time per revolution / walk cycle (s): too few members have it" in t

@@ -473,6 +473,13 @@ def run_cli(args, model_path, out):
                 + f"IMU noise seed, start pitch +-{START_PITCH_DEG:g} deg"
                 + (f", step position in [{args.step[1]:g}, {args.step[1] + STEP_SPREAD_M:g}] m" if args.step else "")]
         text = report_text(runs, members, gait, head)
+        if getattr(args, "attribute", False):
+            from .. import params
+            from . import attribution
+            keys = drawn_keys(model)
+            iv = dict(model.parameters)
+            text += attribution.text(runs, members, keys, {k: iv[k]["estimate"] for k in keys},
+                                     {k: params.resolve(model, k) for k in keys})
     outs = Outputs()
     try:
         outs.text(args.csv, members_csv(runs, members))
