@@ -424,7 +424,7 @@ def never_holds(tree, signals: dict) -> str | None:
         if node.op == "==":
             # mode == roll and mode == walk: one value cannot be two
             if isinstance(node.left, Name) and isinstance(node.right, Num) and node.left.name in signals:
-                return {"=" + node.left.name: (node.right.value, node.right.value, signals[node.left.name])}
+                return {("=", node.left.name): (node.right.value, node.right.value, signals[node.left.name])}
             return None
         oriented = _signal_first(node)
         if oriented is None:
@@ -437,7 +437,7 @@ def never_holds(tree, signals: dict) -> str | None:
         lo, hi = s.lo * s.scale, s.hi * s.scale
         if isinstance(target, Abs):
             lo, hi = 0.0, max(abs(lo), abs(hi))
-        key = ("abs:" if isinstance(target, Abs) else "") + name
+        key = ("abs" if isinstance(target, Abs) else "", name)
         if op in ("<", "<="):
             hi2 = lit - (1 if op == "<" else 0)
             return {key: (lo, min(hi, hi2), s)}
@@ -455,22 +455,26 @@ def never_holds(tree, signals: dict) -> str | None:
             lo, hi = max(lo, plo), min(hi, phi)
             merged[key] = (lo, hi, s)
             if lo > hi:
-                if key.startswith("="):
-                    return f"{key[1:]} cannot equal two different values at once"
-                return f"the conditions on {key.replace('abs:', 'abs(') + (')' if key.startswith('abs:') else '')} cannot all hold ({_range_text(s, key.startswith('abs:'))})"
+                kind, name = key
+                if kind == "=":
+                    return f"{name} cannot equal two different values at once"
+                return f"the conditions on {_target_text(name, kind == 'abs')} cannot all hold ({_range_text(s, kind == 'abs')})"
     return None
 
 
 _MIRROR = {"<": ">", "<=": ">=", ">": "<", ">=": "<="}
 
 
+def _target_text(name: str, of_abs: bool) -> str:
+    return f"abs({name})" if of_abs else name
+
+
 def _range_text(sig, of_abs: bool) -> str:
     """What a signal (or its abs) ranges over, in physical units: abs of
     [-180, 180] is [0, 180]."""
     unit = f" {sig.unit}" if sig.unit else ""
-    if of_abs:
-        return f"abs({sig.name}) ranges over [0, {max(abs(sig.lo), abs(sig.hi)):g}]{unit}"
-    return f"{sig.name} ranges over [{sig.lo:g}, {sig.hi:g}]{unit}"
+    lo, hi = (0.0, max(abs(sig.lo), abs(sig.hi))) if of_abs else (sig.lo, sig.hi)
+    return f"{_target_text(sig.name, of_abs)} ranges over [{lo:g}, {hi:g}]{unit}"
 
 
 def _signal_first(cmp):
