@@ -205,7 +205,7 @@ def space(model, gait: str, selection=()) -> list:
 _LOCK = threading.Lock()   # the firmware is one set of globals per process
 # The spec as a file and its model in this process (a Dask worker may be on
 # another machine): one per process, shared with the ensembles.
-from .studies.ensemble import _spec_here  # noqa: E402
+from .studies.ensemble import _spec_here, spec_bundle  # noqa: E402
 
 
 def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, duration_s: float) -> dict:
@@ -246,11 +246,11 @@ def judge(run: dict, gait: str, min_speed: float) -> Optional[str]:
     return None
 
 
-def trial_task(spec_text, spec_name, values, scenarios, gait, duration_s, objective, min_speed):
+def trial_task(spec, spec_name, values, scenarios, gait, duration_s, objective, min_speed):
     """Run one trial (all its scenarios) where this is called: in this
     process or on a Dask worker. Pure in its arguments."""
     with _LOCK:
-        path, model = _spec_here(spec_text, spec_name)
+        path, model = _spec_here(spec, spec_name)
         runs = [run_scenario(path, model, values, sc, gait, duration_s) for sc in scenarios]
     key = outcome.objective_key(objective)
     reasons = [f"{r['scenario']}: {why}" for r in runs
@@ -308,6 +308,7 @@ def search(spec_path, dims, scenarios, gait, objective, trials, seed, runner, du
         spec_text = fh.read()
     from w2r.codegen import load_spec
     model = load_spec(spec_path)
+    spec = spec_bundle(spec_path)
     import warnings
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     # multivariate: thresholds and targets act together (when a leg opens
@@ -330,7 +331,7 @@ def search(spec_path, dims, scenarios, gait, objective, trials, seed, runner, du
             if why:
                 invalid[t.number] = {"values": vals, "runs": [], "failed": "invalid spec: " + why}
             else:
-                calls.append((spec_text, spec_path, vals, scenarios, gait, duration_s, objective, min_speed))
+                calls.append((spec, spec_path, vals, scenarios, gait, duration_s, objective, min_speed))
         ran = iter(runner.map(calls) if calls else [])
         results = [invalid[b.number] if b.number in invalid else next(ran) for b in batch]
         for t, b, r in zip(asked, batch, results):

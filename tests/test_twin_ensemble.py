@@ -251,14 +251,15 @@ def test_a_failed_robust_trial_tells_the_sampler_how_many_members_failed():
 
 
 def test_an_ensemble_leaves_nothing_in_the_temporary_folder(tmp_path):
-    # A real process: the spec's private copy goes when the process ends.
+    # A real process with worker processes (which exit without atexit): the
+    # workers' copy of the spec is in the build cache, one per spec.
     import subprocess
     import sys
     scratch = tmp_path / "tmp"
     scratch.mkdir()
     env = dict(os.environ, TMPDIR=str(scratch))
     r = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--physics", "--gait", SPEC, "--mode", "roll",
-                        "--ensemble", "2", "--workers", "1", "--duration", "0.5",
+                        "--ensemble", "2", "--workers", "2", "--duration", "0.5",
                         "--csv", str(tmp_path / "m.csv")], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "ensemble of 2 twin runs" in r.stdout
@@ -303,3 +304,14 @@ def test_attribute_recovers_a_known_dependence_and_the_figure_at_the_spec_s_valu
     assert "speed (m/s): R^2 1.00; a +0.200; b -0.100" in t
     assert "at the spec's values the fit gives 0.350" in t
     assert "time per revolution / walk cycle (s): too few members have it" in t
+
+
+def test_an_ensemble_of_a_spec_that_extends_another_runs(tmp_path):
+    # The workers get the base too (it failed with a traceback: extends:
+    # ../gait.yaml did not resolve beside the workers' copy).
+    heavy = os.path.join(os.path.dirname(HERE), "examples", "heavy.yaml")
+    r = hil_run("--physics", "--gait", heavy, "--mode", "roll", "--ensemble", "2", "--workers", "1",
+                "--duration", "0.5", "--csv", tmp_path / "m.csv")
+    assert r.returncode == 0, r.stderr
+    assert "ensemble of 2 twin runs of " in r.stdout
+    assert len((tmp_path / "m.csv").read_text().splitlines()) == 3

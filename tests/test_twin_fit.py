@@ -172,6 +172,17 @@ def _rows(t0, n, mode="roll"):
     return "".join(f"{t0 + 0.01 * k:.3f},{k},{mode},S1,0,0,0,0,0,0,0,{mode}\n" for k in range(n))
 
 
+def test_a_spec_that_extends_another_is_refused_before_the_fit(tmp_path):
+    log = tmp_path / "run.csv"
+    log.write_text(HEAD + _rows(0.0, 50), encoding="utf-8")
+    out = tmp_path / "fitted.yaml"
+    heavy = os.path.join(os.path.dirname(SPEC), "examples", "heavy.yaml")
+    r = design_run("fit", log, "--gait", heavy, "-o", out, "--trials", "2")
+    assert r.returncode == 2 and not out.exists()
+    assert r.stderr.strip().count("\n") == 0
+    assert f"--gait {heavy} extends " in r.stderr and "it needs a whole spec (one without extends:)" in r.stderr
+
+
 def test_bad_logs_are_one_sentence_each(tmp_path):
     assert "bad.csv:1: missing column(s) rear_duty" in _bad(tmp_path, HEAD.replace(",rear_duty", "") + "0.01,1\n")
     late = _bad(tmp_path, HEAD + _rows(35.0, 300))

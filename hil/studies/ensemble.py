@@ -24,14 +24,11 @@ band and range over the members.
 """
 from __future__ import annotations
 
-import atexit
 import dataclasses
 import hashlib
 import math
 import os
 import random
-import shutil
-import tempfile
 import threading
 
 from . import outcome
@@ -145,19 +142,38 @@ _SPECS: dict = {}
 _LOCK = threading.Lock()
 
 
-def _spec_here(spec_text, spec_name):
-    """The spec as a file and its model in this process (a Dask worker may
-    be on another machine)."""
-    key = hashlib.sha256(spec_text.encode()).hexdigest()
+def spec_bundle(path, text=None) -> tuple:
+    """What a worker needs to load the spec, maybe on another machine: the
+    spec and every base its `extends:` chain names, as ((path relative to
+    their common folder, text), ...), the spec first. text: the spec's own
+    text instead of its file's (a design candidate, a hidden robot), its
+    bases still the file's."""
+    from w2r.codegen import spec_files
+    files = [(os.path.abspath(p), data.decode("utf-8")) for p, data in spec_files(str(path))]
+    if text is not None:
+        files[:1] = [(os.path.abspath(str(path)), text)]
+    top = os.path.commonpath([os.path.dirname(p) for p, _ in files])
+    return tuple((os.path.relpath(p, top), text) for p, text in files)
+
+
+def _spec_here(spec, spec_name):
+    """The spec (a spec_bundle) as files and its model in this process.
+    The files go to the build cache under their content's hash, laid out
+    as they were so that `extends:` resolves: a tune or an ensemble in a
+    loop reuses one folder instead of leaving one behind per process."""
+    key = hashlib.sha256(repr(spec).encode()).hexdigest()
     if key not in _SPECS:
         from w2r.codegen import load_spec
-        d = tempfile.mkdtemp(prefix="w2r-ensemble-")
-        # The emulator reads the file for as long as the process runs; a
-        # tune or an ensemble in a loop must not leave one folder each.
-        atexit.register(shutil.rmtree, d, True)
-        path = os.path.join(d, os.path.basename(spec_name) or "gait.yaml")
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(spec_text)
+        from w2r.hil.build import shared_cache
+        d = shared_cache() / "specs" / key[:20]
+        for rel, text in spec:
+            path = d / rel
+            if not path.is_file() or path.read_text(encoding="utf-8") != text:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+                tmp.write_text(text, encoding="utf-8")
+                os.replace(tmp, path)    # workers writing the same bytes at once
+        path = str(d / spec[0][0])
         _SPECS[key] = (path, load_spec(path))
     return _SPECS[key]
 
@@ -181,7 +197,7 @@ def succeeded(run, gait) -> bool:
     return run["recoveries"] == 0 and run["speed_m_s"] >= MIN_SPEED_M_S and run["revolutions"] >= 1
 
 
-def run_twin(spec_text, spec_name, member, schedule, duration_s, timestep_s, world, tunables=None):
+def run_twin(spec, spec_name, member, schedule, duration_s, timestep_s, world, tunables=None):
     """One twin run of the spec with member's values, noise seed, start
     pitch and step (the firmware's native build in the loop); returns
     (session result: columns and CSV lines, the model it ran). Shared by the
@@ -189,7 +205,7 @@ def run_twin(spec_text, spec_name, member, schedule, duration_s, timestep_s, wor
     from w2r.hil import loopcost, session
     from w2r.hil.device import Physics
     from w2r.hil.twin.mjcf import World, build_mjcf, twin_figures
-    path, model = _spec_here(spec_text, spec_name)
+    path, model = _spec_here(spec, spec_name)
     m = with_values(model, member["values"])
     fig = twin_figures(m)
     kw = dict(world)
@@ -215,12 +231,12 @@ def run_twin(spec_text, spec_name, member, schedule, duration_s, timestep_s, wor
     return result, m
 
 
-def member_task(spec_text, spec_name, member, schedule, gait, duration_s, timestep_s, world, tunables=None):
+def member_task(spec, spec_name, member, schedule, gait, duration_s, timestep_s, world, tunables=None):
     """Run one member where this is called (this process or a Dask
     worker); pure in its arguments. tunables: {name: value} set over the
     link at power-up, as `w2r-design tune` sets a trial's values."""
     with _LOCK:
-        result, m = run_twin(spec_text, spec_name, member, schedule, duration_s, timestep_s, world, tunables)
+        result, m = run_twin(spec, spec_name, member, schedule, duration_s, timestep_s, world, tunables)
         run = measure(result, m, gait)
     run["ok"] = succeeded(run, gait)
     if member.get("step") is not None:
@@ -228,17 +244,17 @@ def member_task(spec_text, spec_name, member, schedule, gait, duration_s, timest
     return run
 
 
-def batch_task(spec_text, spec_name, members, schedule, gait, duration_s, timestep_s, world):
+def batch_task(spec, spec_name, members, schedule, gait, duration_s, timestep_s, world):
     """member_task over several members in one call: a Dask task costs the
     client and the scheduler some milliseconds of CPU each, as much as a
     short member's run, so the members go out in a few batches per worker."""
-    return [member_task(spec_text, spec_name, m, schedule, gait, duration_s, timestep_s, world) for m in members]
+    return [member_task(spec, spec_name, m, schedule, gait, duration_s, timestep_s, world) for m in members]
 
 
 BATCHES_PER_WORKER = 4     # enough to even out members of different lengths
 
 
-def robust_trial_task(spec_text, spec_name, values, plan, gait, duration_s, objective, min_speed):
+def robust_trial_task(spec, spec_name, values, plan, gait, duration_s, objective, min_speed):
     """One `w2r-design tune --robust N` trial: the trial's tunables on every
     member of a fixed ensemble (plan: {"members", "quantile", "timestep_s"}).
     Its score is the quantile of the objective over the members, a failed
@@ -246,7 +262,7 @@ def robust_trial_task(spec_text, spec_name, values, plan, gait, duration_s, obje
     failure fails the trial); the shape is trial_task's (w2r.hil.tune)."""
     runs = []
     for m in plan["members"]:
-        r = member_task(spec_text, spec_name, m, [(MODE_AT_S, gait)], gait, duration_s, plan["timestep_s"], {},
+        r = member_task(spec, spec_name, m, [(MODE_AT_S, gait)], gait, duration_s, plan["timestep_s"], {},
                         tunables=values)
         r["scenario"] = f"member {m['i']}"
         r["ok"] = r["ok"] and r["speed_m_s"] >= min_speed
@@ -430,9 +446,8 @@ def run_cli(args, model_path, out):
             folder = os.path.dirname(os.path.abspath(path))
             if not os.path.isdir(folder):
                 raise StudyError(f"{path}: cannot write it: the folder {folder} does not exist")
-    with open(model_path, encoding="utf-8") as fh:
-        spec_text = fh.read()
     model = load_spec(model_path)
+    spec = spec_bundle(model_path)
     duration = args.duration if args.duration is not None else 10.0
     timestep = (args.timestep_ms if args.timestep_ms is not None else 1.0) / 1000.0
     world = {}
@@ -449,7 +464,7 @@ def run_cli(args, model_path, out):
     hilbuild.build("normal", spec=model_path, model=model)   # one build, before any worker starts
     runner = runner_mod.make(batch_task, args.workers, args.scheduler)
     size = max(1, math.ceil(len(members) / (runner.workers * BATCHES_PER_WORKER)))
-    calls = [(spec_text, model_path, members[k:k + size], schedule, gait, duration, timestep, world)
+    calls = [(spec, model_path, members[k:k + size], schedule, gait, duration, timestep, world)
              for k in range(0, len(members), size)]
     try:
         runs = [run for batch in runner.map(calls) for run in batch]

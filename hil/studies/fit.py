@@ -375,7 +375,7 @@ TAKE_S = 0.002             # a request sent at t is taken (the firmware's state 
                            # the link's baud rate and the next loop pass (measured on the twin: sent 0.893 s, S1 0.895 s)
 
 
-def _schedule(spec_text, spec_name, member, ref, timestep_s, offset_s=0.0):
+def _schedule(spec, spec_name, member, ref, timestep_s, offset_s=0.0):
     """The mode requests for this trial's twin. A first request that
     waited for homing is sent at the twin's own homing end (a run of the
     homing alone, which no request changes: the firmware refuses walk and
@@ -388,7 +388,7 @@ def _schedule(spec_text, spec_name, member, ref, timestep_s, offset_s=0.0):
     wait = ref.get("wait")
     if not wait:
         return ref["schedule"]
-    pre, _ = ensemble.run_twin(spec_text, spec_name, member, [], wait["home_s"] + HOME_PAST_S, timestep_s, {})
+    pre, _ = ensemble.run_twin(spec, spec_name, member, [], wait["home_s"] + HOME_PAST_S, timestep_s, {})
     cols = pre.columns
     rows = [line.split(",") for line in pre.lines]
     at = {c: cols.index(c) for c in ("t_s", "mode", "front_duty", "rear_duty")}
@@ -402,7 +402,7 @@ def _schedule(spec_text, spec_name, member, ref, timestep_s, offset_s=0.0):
     return [(round(home + wait["after_s"] - TAKE_S + offset_s, 6), wait["mode"])] + list(ref["schedule"][1:])
 
 
-def trial_task(spec_text, spec_name, values, plan):
+def trial_task(spec, spec_name, values, plan):
     """One fit trial where this is called (this process or a Dask worker):
     the twin with these values and plan's noise seed, driven by the log's
     mode requests, against the log's rows. Pure in its arguments."""
@@ -411,8 +411,8 @@ def trial_task(spec_text, spec_name, values, plan):
               "noise_scale": plan.get("noise_scale", 1.0), "init_pitch_deg": 0.0, "step": None}
     ref = plan["ref"]
     with ensemble._LOCK:
-        schedule = _schedule(spec_text, spec_name, member, ref, plan["timestep_s"], plan.get("take_offset_s", 0.0))
-        result, _ = ensemble.run_twin(spec_text, spec_name, member, schedule, ref["end_s"] + RUN_PAST_S,
+        schedule = _schedule(spec, spec_name, member, ref, plan["timestep_s"], plan.get("take_offset_s", 0.0))
+        result, _ = ensemble.run_twin(spec, spec_name, member, schedule, ref["end_s"] + RUN_PAST_S,
                                       plan["timestep_s"], {})
         r = residual(result, ref)
     if not plan.get("series"):
@@ -460,14 +460,14 @@ POLISH_APART = 0.1         # ... distinct: at least this far apart in unit coord
 LOCAL_SIGMA = 0.04         # the local CMA-ES after the polish: its first step, in estimate widths
 
 
-def cma_rounds(cma, until, by, dims, done, spec_text, spec_path, plan, runner, on_trial):
+def cma_rounds(cma, until, by, dims, done, spec, spec_path, plan, runner, on_trial):
     """Trials from CMA-ES generations until done holds `until`; a last,
     partial generation is run but not told (cmaes takes whole ones)."""
     while len(done) < until:
         n = min(cma.population_size, until - len(done))
         xs = [cma.ask() for _ in range(cma.population_size)]
         vals = [{k: _from_unit(k, x[j], lo, hi) for j, (k, (lo, hi)) in enumerate(dims)} for x in xs[:n]]
-        results = runner.map([(spec_text, spec_path, v, plan) for v in vals])
+        results = runner.map([(spec, spec_path, v, plan) for v in vals])
         for r in results:
             done.append({"number": len(done), "by": by, **r})
             if on_trial:
@@ -502,7 +502,7 @@ def _from_unit(k, u, lo, hi):
     return lo + u * (hi - lo)
 
 
-def search(spec_text, spec_path, model, ref, dims, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
+def search(spec, spec_path, model, ref, dims, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
            polish_share=POLISH_SHARE, starts=POLISH_STARTS):
     """Optuna TPE over dims [(key, (lo, hi))] for TPE_SHARE of the trials
     (trial 0 the spec's own values), then CMA-ES (the cmaes package) from
@@ -529,7 +529,7 @@ def search(spec_text, spec_path, model, ref, dims, trials, seed, runner, timeste
         calls = []
         for t in asked:
             vals = {k: t.suggest_float(k, lo, hi, log=_log_scale(lo, hi)) for k, (lo, hi) in dims}
-            calls.append((spec_text, spec_path, vals, plan))
+            calls.append((spec, spec_path, vals, plan))
         for t, r in zip(asked, runner.map(calls)):
             study.tell(t, r["residual"]["total"])
             done.append({"number": len(done), "by": "TPE", **r})
@@ -542,13 +542,13 @@ def search(spec_text, spec_path, model, ref, dims, trials, seed, runner, timeste
     start = min(done, key=lambda d: (d["residual"]["total"], d["number"]))
     mean = np.array([_to_unit(k, start["values"][k], lo, hi) for k, (lo, hi) in dims])
     cma = CMA(mean=mean, sigma=CMA_SIGMA, bounds=np.array([[0.0, 1.0]] * len(dims)), seed=seed)
-    cma_rounds(cma, trials - n_polish, "CMA-ES", dims, done, spec_text, spec_path, plan, runner, on_trial)
+    cma_rounds(cma, trials - n_polish, "CMA-ES", dims, done, spec, spec_path, plan, runner, on_trial)
     if n_polish:
-        polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep_s, on_trial, fixed, starts)
+        polish(spec, spec_path, ref, dims, done, trials, seed, runner, timestep_s, on_trial, fixed, starts)
     return done
 
 
-def polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
+def polish(spec, spec_path, ref, dims, done, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
            n_starts=POLISH_STARTS):
     """scipy's least_squares (trust region reflective, the estimates'
     bounds) on the residual series from the best POLISH_STARTS distinct
@@ -595,7 +595,7 @@ def polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep
             new = [x for x in dict.fromkeys(todo) if x not in cache]
             if len(done) + len(new) > stop_at:
                 raise Spent
-            for x, r in zip(new, runner.map([(spec_text, spec_path, values_at(x), plan) for x in new])):
+            for x, r in zip(new, runner.map([(spec, spec_path, values_at(x), plan) for x in new])):
                 series = np.array(r["residual"].pop("series"))
                 cache[x] = series
                 done.append({"number": len(done), "by": "least squares", **r})
@@ -624,20 +624,20 @@ def polish(spec_text, spec_path, ref, dims, done, trials, seed, runner, timestep
         plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "fixed": fixed or {}}
         cma = CMA(mean=np.clip(units(best), 0.0, 1.0), sigma=LOCAL_SIGMA,
                   bounds=np.array([[0.0, 1.0]] * len(dims)), seed=seed + 1)
-        cma_rounds(cma, trials, "local CMA-ES", dims, done, spec_text, spec_path, plan, runner, on_trial)
+        cma_rounds(cma, trials, "local CMA-ES", dims, done, spec, spec_path, plan, runner, on_trial)
 
 
-def noise_floor(spec_text, spec_path, ref, values, seed, n_seeds, runner, timestep_s, fixed=None):
+def noise_floor(spec, spec_path, ref, values, seed, n_seeds, runner, timestep_s, fixed=None):
     """The best values' residuals over n_seeds other IMU noise seeds, and,
     where the first request waited for homing, with it taken a row step
     earlier and later: the host sends it on a telemetry frame, so when in
     that step it arrives is not the robot's to say (on the legs'
     deterministic stage this is the only spread there is)."""
-    calls = [(spec_text, spec_path, values, {"ref": ref, "noise_seed": seed + 1000 + k, "timestep_s": timestep_s,
+    calls = [(spec, spec_path, values, {"ref": ref, "noise_seed": seed + 1000 + k, "timestep_s": timestep_s,
                                              "fixed": fixed or {}})
              for k in range(n_seeds)]
     if ref.get("wait"):
-        calls += [(spec_text, spec_path, values, {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s,
+        calls += [(spec, spec_path, values, {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s,
                                                   "fixed": fixed or {}, "take_offset_s": dt})
                   for dt in (-ref["step_s"], ref["step_s"])]
     return [r["residual"] for r in runner.map(calls)]
@@ -667,11 +667,11 @@ def jacobian_points(best_values, dims, steps):
     return out
 
 
-def series_calls(spec_text, spec_path, ref, points, best, seed, timestep_s, fixed=None):
+def series_calls(spec, spec_path, ref, points, best, seed, timestep_s, fixed=None):
     """The best and the Jacobian's points, each returning its residual
     series at the best's phase shift (so the series are comparable)."""
     plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "series": True, "fixed": fixed or {}}
-    return [(spec_text, spec_path, vals, plan) for vals in [best["values"]] + [v for _, _, v in points]]
+    return [(spec, spec_path, vals, plan) for vals in [best["values"]] + [v for _, _, v in points]]
 
 
 def curvature(dims, points, series):
@@ -810,7 +810,7 @@ PROFILE_NFEV = 3            # least_squares evaluations (each a Jacobian of the 
 PROFILE_PAST = 2            # held values over the threshold walked past the first (three in a row end a side)
 
 
-def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner, timestep_s, fixed=None, done=(),
+def profile(spec, spec_path, ref, dims, best, keys, threshold, seed, runner, timestep_s, fixed=None, done=(),
             inv=None):
     """Profile likelihood of each key in keys: the key held at values
     PROFILE_STEP apart from the best outward, either way to the estimate's
@@ -861,7 +861,7 @@ def profile(spec_text, spec_path, ref, dims, best, keys, threshold, seed, runner
         def run(xs):
             todo = [tuple(np.round(x, 12)) for x in xs]
             new = [x for x in dict.fromkeys(todo) if x not in cache]
-            for x, r in zip(new, runner.map([(spec_text, spec_path, values_at(x), plan) for x in new])):
+            for x, r in zip(new, runner.map([(spec, spec_path, values_at(x), plan) for x in new])):
                 cache[x] = np.array(r["residual"]["series"])
                 pool.append({"values": values_at(x), "total": math.sqrt(float(np.mean(cache[x] ** 2)))})
             runs[k] = runs.get(k, 0) + len(new)
@@ -1119,7 +1119,7 @@ def _upto(ref, t_end, channels=CHANNELS):
     return out
 
 
-def plan_stages(spec_text, spec_path, model, ref, dims, trials, seed, runner, timestep_s):
+def plan_stages(spec, spec_path, model, ref, dims, trials, seed, runner, timestep_s):
     """The fit's stages. The log's legs, until the IMU's noise first
     reaches them (homing at a fixed duty, the PIDs closing the legs, the
     rest before the first roll: no guard on theta_G has fired yet), are a
@@ -1161,13 +1161,13 @@ def plan_stages(spec_text, spec_path, model, ref, dims, trials, seed, runner, ti
                      "motor constants held at stage 1's"}]
 
 
-def fit_stage(spec_text, spec_path, model, ref, dims, trials, seed, n_seeds, runner, timestep, fixed, polish,
+def fit_stage(spec, spec_path, model, ref, dims, trials, seed, n_seeds, runner, timestep, fixed, polish,
               profile_keys=()):
     """One stage: the search, the noise floor, the curvature and the intervals."""
-    done = search(spec_text, spec_path, model, ref, dims, trials, seed, runner, timestep,
+    done = search(spec, spec_path, model, ref, dims, trials, seed, runner, timestep,
                   on_trial=_progress(trials), fixed=fixed, polish_share=polish[0], starts=polish[1])
     best = min(done, key=lambda d: (d["residual"]["total"], d["number"]))
-    floor = noise_floor(spec_text, spec_path, ref, best["values"], seed, n_seeds, runner, timestep, fixed)
+    floor = noise_floor(spec, spec_path, ref, best["values"], seed, n_seeds, runner, timestep, fixed)
     sq = [r["total"] ** 2 for r in floor]
     # the noise's own spread of the mean square residual: the same values
     # over other IMU noise seeds (and the best's own) differ by this much,
@@ -1177,7 +1177,7 @@ def fit_stage(spec_text, spec_path, model, ref, dims, trials, seed, n_seeds, run
     for _ in range(JAC_ROUNDS):
         points = jacobian_points(best["values"], dims, steps)
         series = [r["residual"]["series"]
-                  for r in runner.map(series_calls(spec_text, spec_path, ref, points, best, seed, timestep, fixed))]
+                  for r in runner.map(series_calls(spec, spec_path, ref, points, best, seed, timestep, fixed))]
         inv, loose, J = curvature(dims, points, series)
         h = half_widths(dims, inv.tolist(), loose, delta)
         last, steps = steps, {k: min(max(JAC_STEPS[1] if h[k] is None else h[k], JAC_STEPS[0]), JAC_STEPS[1])
@@ -1189,7 +1189,7 @@ def fit_stage(spec_text, spec_path, model, ref, dims, trials, seed, n_seeds, run
     # the deterministic stage's trials count within the residual's roughness too (intervals): so does the profile
     p_thr = math.sqrt(best["residual"]["total"] ** 2 + max(delta, SD_K * surf[1])) \
         if surf is not None and ref.get("channels") == ("front", "rear") else threshold
-    prof = profile(spec_text, spec_path, ref, dims, best, profile_keys, p_thr, seed, runner, timestep, fixed, done,
+    prof = profile(spec, spec_path, ref, dims, best, profile_keys, p_thr, seed, runner, timestep, fixed, done,
                    inv.tolist())
     for k, p in prof.items():
         fitted_iv[k] = (min(fitted_iv[k][0], p["interval"][0]), max(fitted_iv[k][1], p["interval"][1]))
@@ -1229,18 +1229,25 @@ def run_cli(args, out=None) -> int:
         layout, model = hostspec.load(args.gait)
     except HostError as e:
         raise FitError(str(e)) from None
+    if len(model.sources) > 1:
+        # fitted.yaml is the spec with the values rewritten where they are
+        # written, and they may be written in the base: one file holds all
+        raise FitError(f"--gait {args.gait} extends {model.sources[1]}: w2r-design fit rewrites the fitted values "
+                       "where they are written, so it needs a whole spec (one without extends:); fit the base spec")
     with open(args.gait, encoding="utf-8") as fh:
         spec_text = fh.read()
+    from . import ensemble
+    spec = ensemble.spec_bundle(args.gait)
     dims = keys_to_fit(model, args.fit)
     ref = reference(args.log, model, layout, args.segment, args.window)
     timestep = args.timestep_ms / 1000.0
     hilbuild.build("normal", spec=args.gait, model=model)   # one build, before any worker starts
     runner = runner_mod.make(trial_task, args.workers or 1, args.scheduler)
     try:
-        stages = plan_stages(spec_text, args.gait, model, ref, dims, args.trials, args.seed, runner, timestep)
+        stages = plan_stages(spec, args.gait, model, ref, dims, args.trials, args.seed, runner, timestep)
         fixed, results = {}, []
         for st in stages:
-            res = fit_stage(spec_text, args.gait, model, st["ref"], st["dims"], st["trials"], args.seed, args.seeds,
+            res = fit_stage(spec, args.gait, model, st["ref"], st["dims"], st["trials"], args.seed, args.seeds,
                             runner, timestep, fixed, st.get("polish", (POLISH_SHARE, POLISH_STARTS)),
                             st.get("profile", ()))
             fixed = {**fixed, **res["best"]["values"]}

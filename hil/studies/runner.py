@@ -10,6 +10,8 @@ it is raised.
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 
 from w2r.codegen.design.spec import UserError
 
@@ -92,6 +94,7 @@ class DaskRunner:
         import logging
         import warnings
 
+        import dask
         from distributed import Client, LocalCluster
         logging.getLogger("distributed").setLevel(logging.ERROR)
         # a gather cut short by Ctrl-C leaves its task's AllExit unretrieved
@@ -99,6 +102,7 @@ class DaskRunner:
         # another cluster on this machine holds the default HTTP port
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         self.cluster = None
+        self.scratch = None
         if address:
             check_scheduler(address)
             try:
@@ -116,6 +120,11 @@ class DaskRunner:
             # Ctrl-C is this process's to handle (it closes the cluster and
             # says one line): the workers ignore SIGINT (dask_setup below,
             # run by every worker this cluster starts, restarts included).
+            # The cluster's scratch folders, gone with it: Dask's default
+            # (dask-scratch-space in the temporary folder) stays behind.
+            self.scratch = tempfile.mkdtemp(prefix="w2r-dask-")
+            self._old_tmp = dask.config.get("temporary-directory", None)
+            dask.config.set({"temporary-directory": self.scratch})
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                         host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
                                         preload=["w2r.hil.studies.runner"])
@@ -158,5 +167,9 @@ class DaskRunner:
         finally:
             if old is not None:
                 signal.signal(signal.SIGINT, old)
+            if self.scratch is not None:
+                import dask
+                dask.config.set({"temporary-directory": self._old_tmp})
+                shutil.rmtree(self.scratch, ignore_errors=True)
         if got:
             raise KeyboardInterrupt
