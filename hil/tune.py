@@ -456,7 +456,7 @@ def _selection(items):
     return out
 
 
-def _load(path):
+def _load(path, verb="w2r-design tune"):
     from w2r.codegen import check_spec
     if not os.path.isfile(path):
         raise TuneError(f"{path}: no such spec file")
@@ -464,8 +464,8 @@ def _load(path):
     if model is not None and len(model.sources) > 1:
         # tuned.yaml is the input with the values rewritten in place, and
         # the values tuned may be written in the base: one file must hold all
-        raise TuneError(f"{path} extends {model.sources[1]}: w2r-design tune rewrites a spec's values where they "
-                        "are written, so it needs a whole spec (one without extends:); tune the base spec")
+        raise TuneError(f"{path} extends {model.sources[1]}: {verb} rewrites a spec's values where they "
+                        "are written, so it needs a whole spec (one without extends:); give it the base spec")
     if model is None:
         d = sorted(diag.errors, key=lambda e: e.pos)[0]
         more = len(diag.errors) - 1

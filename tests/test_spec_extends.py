@@ -201,3 +201,13 @@ def test_tune_refuses_an_overlay_in_one_sentence(tmp_path):
     assert len(lines) == 1 and lines[0].startswith(f"w2r-design: {EXAMPLE} extends {os.path.join(ROOT, 'gait.yaml')}:")
     assert "needs a whole spec (one without extends:)" in lines[0]
     assert not out.exists()
+
+
+def test_search_simulate_top_refuses_an_overlay_naming_itself(tmp_path):
+    out = tmp_path / "d.csv"
+    r = run("w2r.codegen.design.cli", "search", "-n", "30", "--simulate-top", "1", "--spec", EXAMPLE, "-o", out,
+            cwd=ROOT, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "w2r-design search --simulate-top rewrites a spec's values" in lines[0], lines
+    assert not out.exists()

@@ -387,7 +387,7 @@ class Plan:
             raise UserError(f"--duration {args.duration:g}: give a positive number of seconds")
         if args.workers is not None and args.workers < 1:
             raise UserError(f"--workers {args.workers}: at least one worker")
-        self.model = tune._load(args.spec)
+        self.model = tune._load(args.spec, "w2r-design search --simulate-top")
         if self.model.geometry is None:
             raise UserError(f"{args.spec}: has no 'geometry:' section to write the designs into")
         with open(args.spec, encoding="utf-8") as fh:
