@@ -57,12 +57,11 @@ name, SHA-256 and rows), the residual and the interval it had before.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import os
-import re
 
-from .runner import StudyError
+from .fit_log import DEFAULT_WINDOW_S, MIN_ROWS, FitError, as_logged, floats, log_events, reference  # noqa: F401
+from .fit_spec import verify, write_fitted, yaml_num
 
 # The estimates a log of legs and body angle speaks to (issue 25: motor
 # constants, gearbox friction and armature, CoM position, contact friction).
@@ -70,217 +69,11 @@ DEFAULT_KEYS = ("plant.stall_torque_nm", "plant.no_load_rpm", "plant.friction_nm
                 "geometry.com_mm.y", "geometry.com_mm.z", "twin.floor_friction")
 DEFAULT_TRIALS = 480       # the budget that reached the truth with all seven default keys free (docs/twin.md, Fit; 240 did not)
 DEFAULT_SEEDS = 4          # extra IMU noise seeds for the noise floor
-DEFAULT_WINDOW_S = 3.0     # robot time compared: homing and two revolutions; further on, a twin a few per cent off drifts out of phase (chaotic: docs/twin.md, Fit)
-MAX_START_S = 1.0          # a segment must begin this soon after power-up (the twin starts there)
-MIN_ROWS = 50
-MIN_GAIT_S = 1.0           # robot time in roll or walk the log must hold
-GAP_FACTOR = 1.5           # a step in t_s over this many median steps is a gap
 MAX_TRIALS = 5000
 LOG_SCALE_RATIO = 4.0      # an interval spanning more than this ratio is searched on a log scale
-MODES = ("stop", "roll", "walk")
-MODE_AT_S = 0.1            # a request that waited for homing is sent this early (as the tuner sends it)
-WAITED_S = 0.15           # taken this soon after the last row of the homing push: it waited (homing then closes the legs, 0.03-0.11 s in the twin)
 
 
-class FitError(StudyError):
-    """A user error: one sentence, exit 2, nothing written."""
-
-
-# ------------------------------------------------------------ the log
-
-
-def reference(path, model, layout, segment=None, window_s=DEFAULT_WINDOW_S):
-    """What the twin must reproduce: {"t", "front", "rear", "body" (lists
-    over the segment's rows up to window_s), "schedule" [(t, mode)],
-    "end_s", "notes" [text], "rows", "sha256"}."""
-    from w2r.host import logfile
-    from w2r.host.errors import HostError
-    try:
-        log = logfile.load(path)
-    except HostError as e:
-        raise FitError(str(e)) from None
-    want = log.meta.get("spec_hash", "")
-    have = f"0x{int(layout['spec_hash']):08x}"
-    if want and want != have:
-        raise FitError(f"{path} was recorded from firmware built with spec hash {want} and {model.path} hashes "
-                       f"{have}: fit drives the twin with the robot's own firmware, so give the spec it ran")
-    segs = log.segments()
-    t_all = log.cols["t_s"]
-    if segment is None:
-        pick = max(range(len(segs)), key=lambda k: (t_all[segs[k][1] - 1] - t_all[segs[k][0]], -k))
-    elif 1 <= segment <= len(segs):
-        pick = segment - 1
-    else:
-        raise FitError(f"{path}: there is no segment {segment}: the log has {len(segs)} "
-                       f"(each device restart starts a new one)")
-    a, b = segs[pick]
-    first_line = log.lines[a]
-    t = t_all[a:b]
-    if t[0] > MAX_START_S:
-        raise FitError(f"{path}:{first_line}: segment {pick + 1} begins {t[0]:.2f} s after the device's power-up: "
-                       f"fit replays the robot from power-up, so it needs a log started with the robot "
-                       f"(the monitor running before the power-up or reset)")
-    req = log.cols.get("req_mode") or log.cols["mode"]
-    req_col = "req_mode" if "req_mode" in log.cols else "mode"
-    homed_k = _homing_end(log, a, b, model)
-    schedule, last, waited = [], "stop", False
-    for k in range(a, b):
-        m = req[k]
-        if m not in MODES:
-            raise FitError(f"{path}:{log.lines[k]}: column {req_col}: {m!r} is not a mode ({', '.join(MODES)})")
-        if m != last:
-            at = t_all[k]
-            if not schedule and m != "stop" and homed_k is not None and (k == homed_k + 1 or t_all[k] - t_all[homed_k] <= WAITED_S):
-                # taken the moment homing ended: the request waited for it
-                # (the firmware refuses walk / roll until homed, and
-                # `w2r-host send` waits), so the twin gets it early and
-                # takes it at its own homing's end, as the robot did
-                at, waited = MODE_AT_S, True
-            elif k > a:
-                # received somewhere in the row step before the row that shows it
-                at = 0.5 * (t_all[k - 1] + t_all[k])
-            schedule.append((round(at, 6), m))
-            last = m
-    end = min(t[-1], window_s)
-    gait_s = 0.0
-    mode = log.cols["mode"]
-    for k in range(a + 1, b):
-        if mode[k] in ("roll", "walk") and t_all[k] <= end:
-            gait_s += t_all[k] - t_all[k - 1]
-    if not any(m in ("roll", "walk") for _, m in schedule) or gait_s < MIN_GAIT_S:
-        raise FitError(f"{path}:{first_line}: segment {pick + 1} holds {gait_s:.1f} s in roll or walk mode within "
-                       f"the first {end:g} s: fit needs at least {MIN_GAIT_S:g} s of the robot moving")
-    keep = [k for k in range(a, b) if t_all[k] <= end]
-    if len(keep) < MIN_ROWS:
-        raise FitError(f"{path}:{first_line}: segment {pick + 1} has {len(keep)} rows within its first {end:g} s: "
-                       f"fit needs at least {MIN_ROWS}")
-    ts = [t_all[k] for k in keep]
-    steps = sorted(y - x for x, y in zip(ts, ts[1:]))
-    med = steps[len(steps) // 2]
-    holes = [(x, y) for x, y in zip(ts, ts[1:]) if y - x > GAP_FACTOR * med]
-    gaps = [y - x for x, y in holes]
-    notes = [f"segment {pick + 1} of {len(segs)} (lines {first_line}-{log.lines[b - 1]}), "
-             f"{len(keep)} rows over {ts[0]:.2f}-{ts[-1]:.2f} s compared"
-             + (f" (the rest of the segment, to {t[-1]:.2f} s, is past --window {window_s:g} s)"
-                if t[-1] > end else "")]
-    if gaps:
-        notes.append(f"{len(gaps)} gaps in t_s (rows dropped or a reconnect; over {GAP_FACTOR:g}x the "
-                     f"{med * 1000:.0f} ms row step), the longest {max(gaps):.2f} s: those times are not compared")
-    notes.append(f"mode requests (from its {req_col} column): "
-                 + " ".join(f"{m}@{tm:g}" for tm, m in schedule)
-                 + (f" (the first was taken as homing ended, at {t_all[homed_k]:.2f} s in the log: the twin "
-                    f"gets it at its own homing's end plus the log's wait after the robot's, and waits for the "
-                    f"twin's homing)" if waited else ""))
-    if log.dropped:
-        notes.append(log.dropped_note().lstrip("; "))
-    with open(path, "rb") as fh:
-        digest = hashlib.sha256(fh.read()).hexdigest()
-    mode = log.cols["mode"]
-    gait_row = next((j for j, k in enumerate(keep) if mode[k] in ("roll", "walk")), len(keep))
-    state = log.cols.get("state")
-    duty = float((getattr(model, "homing", None) or {}).get("duty", 0) or 0)
-    events = _events(ts, [mode[k] for k in keep], None if state is None else [state[k] for k in keep],
-                     _floats([log.cols["t_state_s"][k] for k in keep]) if "t_state_s" in log.cols else None,
-                     [log.cols["front_duty"][k] for k in keep], [log.cols["rear_duty"][k] for k in keep], duty)
-    # the log's first state change in the gait, at its event's time (a row
-    # after a gap may show it long after it happened): until then the legs
-    # follow timers and the PIDs only (no guard on theta_G has fired)
-    first_change = None
-    if state is not None and gait_row < len(keep):
-        first_change = next((te for kind, te in events if kind.startswith("state ") and te > ts[gait_row]), None)
-    # a request that waited for homing: the twin takes it its own homing's
-    # end plus the log's wait after the robot's (trial_task), not at a fixed
-    # time, nor at the replay's next link poll (100 ms steps)
-    home_s = next((te for kind, te in events if kind == "home"), None)
-    taken_s = next((te for kind, te in events if kind.startswith("state ") and te >= (home_s or 0.0)), None)
-    wait = None
-    if waited and home_s is not None and taken_s is not None and taken_s > home_s:
-        wait = {"home_s": home_s, "after_s": taken_s - home_s, "mode": schedule[0][1]}
-    return {"gait_row": gait_row, "first_change_s": first_change, "events": events, "homing_duty": duty,
-            "wait": wait, "holes": holes, "step_s": med, "t": ts, "front": [log.cols["front_deg"][k] for k in keep], "rear": [log.cols["rear_deg"][k] for k in keep],
-            "body": [log.cols["body_deg"][k] for k in keep], "schedule": schedule, "end_s": ts[-1],
-            "notes": notes, "rows": len(keep), "sha256": digest, "segment": pick + 1}
-
-
-def _homing_end(log, a, b, model):
-    """Index of the last row of the segment's start-up homing (a leg driven
-    at the homing duty in stop mode), or None (no homing seen)."""
-    duty = float((getattr(model, "homing", None) or {}).get("duty", 0) or 0)
-    if duty <= 0:
-        return None
-    # the duty as telemetry shows it: 8-bit PWM steps (0.3 -> 0.298)
-    tol = 1.5 / 255.0
-    fd, rd, mode = log.cols["front_duty"], log.cols["rear_duty"], log.cols["mode"]
-    last = None
-    for k in range(a, b):
-        if mode[k] != "stop":
-            break
-        if abs(abs(fd[k]) - duty) < tol or abs(abs(rd[k]) - duty) < tol:
-            last = k
-    return last
-
-
-def _floats(cells):
-    """A text column as floats, or None where a cell is not a number (the
-    events then fall back to row times)."""
-    try:
-        return [float(c) for c in cells]
-    except (TypeError, ValueError):
-        return None
-
-
-def _as_logged(ts, holes, step_s):
-    """Indices of the twin's rows the log could have shown: those inside a
-    gap of the log (dropped rows, a reconnect) are left out, so the twin's
-    events are read by the same rule from the same rows as the log's. Read
-    from every row instead, a state the log's gap hides (robot 2's S2,
-    wholly inside the 0.3 s reconnect, docs/twin.md) is one event the log
-    lacks, and every event after it is matched with the wrong one; and a
-    dropped row at homing's end moves the log's "home" by half a row step
-    and not the twin's, so the waited request went 5 ms early."""
-    if not holes:
-        return range(len(ts))
-    keep, j, m = [], 0, 0.5 * step_s
-    for i, t in enumerate(ts):
-        while j < len(holes) and holes[j][1] - m <= t:
-            j += 1
-        if j < len(holes) and holes[j][0] + m < t:
-            continue
-        keep.append(i)
-    return keep
-
-
-def _events(t, mode, state, t_state, fd, rd, duty):
-    """The discrete events of a run, [(kind, time)] in order: the end of
-    the start-up homing ("home": the first row whose duties leave the
-    homing duty, at the middle of the row step before it: a dropped row
-    there moves it by half a step) and each change
-    of firmware state ("state NAME", at the row's t_s less its t_state_s,
-    to the firmware's millisecond; the row step's middle where the log has
-    no t_state_s). The same rule reads the log's rows and the twin's, so a
-    twin that reproduces the robot finds the same events at the same
-    times. The residual compares each stretch between events from its own
-    start: those events are thresholds the firmware crosses (an encoder
-    still for still_s against the stop, a guard on theta_G), so a value a
-    hair away moves one by a whole loop or frame and, compared at fixed
-    times, everything after it by that much (docs/twin.md, Fit)."""
-    out = []
-    tol = 1.5 / 255.0
-    homing = duty > 0
-    for k in range(1, len(t)):
-        if homing and mode[k] == "stop" and mode[k - 1] == "stop":
-            was = abs(abs(fd[k - 1]) - duty) < tol or abs(abs(rd[k - 1]) - duty) < tol
-            now = abs(abs(fd[k]) - duty) < tol or abs(abs(rd[k]) - duty) < tol
-            if was and not now:
-                out.append(("home", 0.5 * (t[k - 1] + t[k])))
-                homing = False
-        elif homing and mode[k] != "stop":
-            homing = False
-        if state is not None and state[k] != state[k - 1]:
-            at = t[k] - t_state[k] if t_state is not None and 0.0 <= t_state[k] <= t[k] - t[k - 1] + 0.02 \
-                else 0.5 * (t[k - 1] + t[k])
-            out.append(("state " + str(state[k]), at))
-    return out
+# the log (fit_log.py) and fitted.yaml (fit_spec.py) are modules of their own
 
 
 # ------------------------------------------------------------ one trial
@@ -326,7 +119,7 @@ def _aligned(t, ref_events, sim_events):
 def residual(result, ref):
     """{"total", "front", "rear", "body", "shift_s", "series"}: RMS
     differences in deg of the twin's run against the log's rows, each
-    stretch between the log's events (_events: homing's end, each state
+    stretch between the log's events (events: homing's end, each state
     change) compared from the twin's matching event on. Compared at fixed
     times instead, a value that moves the end of homing by one encoder
     tick's wait, or a state change by one loop, moves the whole motion
@@ -343,9 +136,9 @@ def residual(result, ref):
     ts = [float(r[idx["t_s"]]) for r in rows]
     sims = {key: [float(r[idx[c]]) for r in rows]
             for key, c in (("front", "front_deg"), ("rear", "rear_deg"), ("body", "unwrapped_deg"))}
-    seen = [rows[i] for i in _as_logged(ts, ref.get("holes"), ref.get("step_s", 0.0))]
-    sim_events = _events([float(r[idx["t_s"]]) for r in seen], [r[idx["mode"]] for r in seen],
-                         [r[idx["state"]] for r in seen], _floats([r[idx["t_state_s"]] for r in seen]),
+    seen = [rows[i] for i in as_logged(ts, ref.get("holes"), ref.get("step_s", 0.0))]
+    sim_events = log_events([float(r[idx["t_s"]]) for r in seen], [r[idx["mode"]] for r in seen],
+                         [r[idx["state"]] for r in seen], floats([r[idx["t_state_s"]] for r in seen]),
                          [float(r[idx["front_duty"]]) for r in seen], [float(r[idx["rear_duty"]]) for r in seen],
                          ref.get("homing_duty", 0.0))
     t, offs = _aligned(ref["t"], ref.get("events", []), sim_events)
@@ -392,9 +185,9 @@ def _schedule(spec, spec_name, member, ref, timestep_s, offset_s=0.0):
     cols = pre.columns
     rows = [line.split(",") for line in pre.lines]
     at = {c: cols.index(c) for c in ("t_s", "mode", "front_duty", "rear_duty")}
-    rows = [rows[i] for i in _as_logged([float(r[at["t_s"]]) for r in rows], ref.get("holes"), ref.get("step_s", 0.0))]
+    rows = [rows[i] for i in as_logged([float(r[at["t_s"]]) for r in rows], ref.get("holes"), ref.get("step_s", 0.0))]
     ts = [float(r[at["t_s"]]) for r in rows]
-    ev = _events(ts, [r[at["mode"]] for r in rows], None, None, [float(r[at["front_duty"]]) for r in rows],
+    ev = log_events(ts, [r[at["mode"]] for r in rows], None, None, [float(r[at["front_duty"]]) for r in rows],
                  [float(r[at["rear_duty"]]) for r in rows], ref.get("homing_duty", 0.0))
     home = next((te for kind, te in ev if kind == "home"), None)
     if home is None:       # not homed by then: sent at the log's time, it waits for the twin's homing
@@ -954,123 +747,6 @@ def profile(spec, spec_path, ref, dims, best, keys, threshold, seed, runner, tim
     return out
 
 
-# ------------------------------------------------------------ fitted.yaml
-
-
-_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
-
-
-def _num(v):
-    # YAML reads 4e-09 as text: its floats need a point before the exponent
-    t = f"{v:.4g}"
-    if "e" in t and "." not in t:
-        t = t.replace("e", ".0e", 1)
-    return t
-
-
-def _exact(v):
-    """As the trial ran it: the twin's response jumps between neighbouring
-    values (a guard fires a loop earlier), so the fitted spec holds the
-    value itself, not a rounding of it."""
-    return repr(float(v))
-
-
-def _value_positions(spec_text, spec_path):
-    """The spec's document with positions (w2r.codegen.yamlsrc); the spec
-    was validated before, so the parse cannot fail here."""
-    from w2r.codegen import yamlsrc
-
-    class Quiet:
-        def error(self, pos, message):
-            raise FitError(f"{spec_path}:{pos[0]}: {message}")
-        warn = error
-    return yamlsrc.load(spec_text, Quiet())
-
-
-def _node(doc, key):
-    """(mapping holding the key's value, last part) for a dotted spec key."""
-    from w2r.codegen.yamlsrc import LMap
-    parts = key.split(".")
-    n = doc
-    for p in parts[:-1]:
-        if not isinstance(n, LMap) or p not in n:
-            return None, parts[-1]
-        n = n[p]
-    if not isinstance(n, LMap) or parts[-1] not in n:
-        return None, parts[-1]
-    return n, parts[-1]
-
-
-def write_fitted(spec_text, spec_path, best, fitted_iv, dims, note):
-    """The spec text with each fitted value replaced where it is written,
-    and in parameters: each entry's estimate replaced by its fitted interval
-    and a fitted: text (note(key) gives it). Comments and layout kept."""
-    doc = _value_positions(spec_text, spec_path)
-    lines = spec_text.split("\n")
-    edits = []     # (line, col start, col end (exclusive, 0-based), new text)
-    inserts = []   # (after line, text line)
-    params = doc.get("parameters")
-    for key, (plo, phi) in dims:
-        node, last = _node(doc, key)
-        if node is None:
-            raise FitError(f"{spec_path}: it does not write {key} (its default is used): write the value in "
-                           "the spec to fit it")
-        line, col = node.pos(last)
-        m = _NUMBER.match(lines[line - 1], col - 1)
-        if not m:
-            raise FitError(f"{spec_path}:{line}:{col}: no number where {key} is written")
-        edits.append((line, col - 1, m.end(), _exact(best[key])))
-        entry = params[key]
-        lo, hi = fitted_iv[key]
-        eline, ecol = entry.pos("estimate")
-        src = lines[eline - 1]
-        close = src.find("]", ecol - 1)
-        if src[ecol - 1] != "[" or close < 0:
-            raise FitError(f"{spec_path}:{eline}:{ecol}: parameters.{key}.estimate is not written as [lo, hi] on "
-                           "one line, so fit cannot replace it")
-        edits.append((eline, ecol - 1, close + 1, f"[{_num(lo)}, {_num(hi)}]"))
-        text = '"' + note(key).replace("\\", "/").replace('"', "'") + '"'
-        if "fitted" in entry:
-            fline, fcol = entry.pos("fitted")
-            fsrc = lines[fline - 1]
-            if fsrc[fcol - 1] != '"' or not fsrc.rstrip().endswith('"'):
-                raise FitError(f"{spec_path}:{fline}:{fcol}: parameters.{key}.fitted is not one double-quoted "
-                               "line, so fit cannot replace it")
-            edits.append((fline, fcol - 1, len(fsrc.rstrip()), text))
-        elif eline == entry.keypos("estimate")[0] and eline != params.keypos(key)[0]:
-            # a block entry: a fitted: line under estimate:, as indented
-            kline, kcol = entry.keypos("estimate")
-            inserts.append((kline, " " * (kcol - 1) + "fitted: " + text))
-        else:
-            # a flow entry {estimate: [...], basis: "..."}: before its }
-            end = src.rfind("}")
-            if end < 0 or params.keypos(key)[0] != eline:
-                raise FitError(f"{spec_path}:{eline}: parameters.{key} is laid out in a way fit cannot extend "
-                               "with a fitted: text (write it as a block or a one-line {...})")
-            edits.append((eline, end, end, ", fitted: " + text))
-    for line, a, b, new in sorted(edits, key=lambda e: (e[0], -e[1])):
-        src = lines[line - 1]
-        lines[line - 1] = src[:a] + new + src[b:]
-    for after, text in sorted(inserts, reverse=True):
-        lines.insert(after, text)
-    return "\n".join(lines)
-
-
-def verify(text, spec_path, best, fitted_iv):
-    """fitted.yaml must validate and hold the fitted values and intervals."""
-    from w2r.codegen import check_spec_text
-
-    from ..params import resolve
-    model, diag = check_spec_text(text, spec_path, prefix=".w2r-fitted-")
-    if model is None:
-        raise RuntimeError("the fitted spec does not validate: " + diag.render())
-    est = dict(model.parameters)
-    for k, v in best.items():
-        got = float(resolve(model, k))
-        if got != float(v) or "fitted" not in est[k]:
-            raise RuntimeError(f"the fitted spec holds {k} = {got}, the fit found {v!r}")
-    return model
-
 
 # ------------------------------------------------------------ the command
 
@@ -1277,12 +953,12 @@ def run_cli(args, out=None) -> int:
         st, res = where[key]
         best, base = res["best"], res["done"][0]
         return (f"w2r-design fit of {name} (sha256 {ref['sha256'][:12]}, segment {ref['segment']}, {ref['rows']} rows "
-                f"to {ref['end_s']:.2f} s; {st['what']}): {_num(best['values'][key])}, interval [{_num(lo)}, {_num(hi)}] "
+                f"to {ref['end_s']:.2f} s; {st['what']}): {yaml_num(best['values'][key])}, interval [{yaml_num(lo)}, {yaml_num(hi)}] "
                 f"({res['n_good']} of {len(res['done'])} trials within {res['threshold']:.2f} deg, the noise's spread; "
                 f"the interval from the residual's curvature with all values fitted in that stage free"
                 + (", or its profile likelihood's where that is wider" if key in res.get("profile", {}) else "") + "); residual "
                 f"{best['residual']['total']:.2f} deg RMS against the spec's values' {base['residual']['total']:.2f}; "
-                f"estimate before the fit [{_num(plo)}, {_num(phi)}]")
+                f"estimate before the fit [{yaml_num(plo)}, {yaml_num(phi)}]")
     text = write_fitted(spec_text, args.gait, best_values, fitted_iv, dims, note)
     verify(text, args.gait, best_values, fitted_iv)
     report = "".join(report_text(args, model, st, res, i == 0) for i, (st, res) in enumerate(results))
@@ -1343,7 +1019,7 @@ def report_text(args, model, st, res, first):
                  f"consistent with the log as the best: {n_good} of {len(done)} trials are")
     lines.append(f"intervals, each the widest of: the Gauss-Newton curvature at the best (finite-difference Jacobian "
                  f"of the residual series; {JAC_ROUNDS} rounds of up to {2 * len(dims)} runs, each step the half-width the "
-                 f"round before gave, {_num(min(steps.values()))}-{_num(max(steps.values()))} of the estimates in the "
+                 f"round before gave, {yaml_num(min(steps.values()))}-{yaml_num(max(steps.values()))} of the estimates in the "
                  f"last) where that rise is reached with the other values re-optimised; those trials; and")
     if surf is not None:
         lines.append(f"  that curvature scaled to the {surf[2]} search trials nearest the best (x {surf[0]:.3g}), where "
@@ -1356,15 +1032,15 @@ def report_text(args, model, st, res, first):
     for k, p in res.get("profile", {}).items():
         lines.append(f"  and the profile likelihood of {k} (held at each value, the other {len(dims) - 1} re-fitted by "
                      f"least_squares, {p['runs']} runs): where it stays within {res['profile_threshold']:.2f} deg, "
-                     f"[{_num(p['interval'][0])}, {_num(p['interval'][1])}]; "
-                     + ", ".join(f"{_num(v)} {r:.2f}" for v, r in p["points"]))
-    lines.append(f"correlated pairs (|r| >= 0.5, from the curvature): "
+                     f"[{yaml_num(p['interval'][0])}, {yaml_num(p['interval'][1])}]; "
+                     + ", ".join(f"{yaml_num(v)} {r:.2f}" for v, r in p["points"]))
+    lines.append("correlated pairs (|r| >= 0.5, from the curvature): "
                  + ("; ".join(f"{a} ~ {b} {c:+.2f}" for a, b, c in pairs) if pairs else "none"))
     lines.append(f"{'parameter':28s} {'unit':>7s} {'spec':>9s} {'fitted':>9s} {'interval':>21s} {'estimate before':>21s}")
     for k, (plo, phi) in dims:
         if k not in st["shown"]:
             continue
         lo, hi = fitted_iv[k]
-        lines.append(f"{k:28s} {PHYSICAL[k][0]:>7s} {_num(float(resolve(model, k))):>9s} {_num(best['values'][k]):>9s} "
-                     f"{'[' + _num(lo) + ', ' + _num(hi) + ']':>21s} {'[' + _num(plo) + ', ' + _num(phi) + ']':>21s}")
+        lines.append(f"{k:28s} {PHYSICAL[k][0]:>7s} {yaml_num(float(resolve(model, k))):>9s} {yaml_num(best['values'][k]):>9s} "
+                     f"{'[' + yaml_num(lo) + ', ' + yaml_num(hi) + ']':>21s} {'[' + yaml_num(plo) + ', ' + yaml_num(phi) + ']':>21s}")
     return "\n".join(lines) + "\n"
