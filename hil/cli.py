@@ -679,7 +679,8 @@ def _main(argv=None):
         _collect()
         if args.verb == "run":
             return session.run(args, recording, model, spec_path)
-        return session.serve(args, recording, model, spec_path)
+        from . import serve
+        return serve.serve(args, recording, model, spec_path)
     except (RecordingError, UsageError, session.SpecError) as e:
         print("%s: %s" % (PROG, e), file=sys.stderr)
         return 2
