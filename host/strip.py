@@ -1,6 +1,6 @@
 """The live view's strip chart: theta_G and both legs over the last seconds,
 drawn in braille cells (2 x 4 dots each) in the rows a tall terminal has
-spare (host/monitor.render).
+spare (host/view.render).
 
 Two bands share one time axis: theta_G over -180..180 deg, and the legs
 over their mechanical range, so a 1 deg leg error is visible next to a
