@@ -29,6 +29,9 @@ key.
 The shim's objects (``hil/native/*.cpp`` include nothing generated) are
 kept under ``objects/`` in the cache, keyed by their own inputs, so a build
 for another spec compiles only the firmware and links (:func:`_shared_objects`).
+A spec whose tables render the same as another's (it differs in the twin's
+plant, a fit's notes or its file name only) compiles nothing: the library is
+kept under ``libs/`` by a second key of the rendered code (:func:`_same_code`).
 
 Variants: ``normal`` (-O2 with link-time optimisation) and ``asan``
 (AddressSanitizer + UBSan; Python must run with libasan preloaded, see
@@ -382,12 +385,16 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         fixed = [d for d in include_dirs(root, Path("<generated>"))]
         key_flags = (COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % _rel(d, root) for d in fixed]
                      + ["mujoco=" + mj_version])
-        key = input_key(spec, sources, _headers([d for d in fixed if d.is_dir()]), key_flags, root)
+        keyed = (sources, _headers([d for d in fixed if d.is_dir()]))
+        key = input_key(spec, *keyed, key_flags, root)
     out_dir = cache_root(root) / ("%s-%s%s" % (key, variant, "-sketch" if sketch else ""))
     lib = out_dir / LIB_NAME
     if lib.is_file():
         return lib
     if not sketch:
+        if model is None:
+            from w2r.codegen import load_spec
+            model = load_spec(str(spec))
         gen = generate(spec, root, model)
         sources = (shim_sources() + sorted((NATIVE_DIR / "with_firmware").glob("*.cpp"))
                    + firmware_sources(root, gen))
@@ -400,6 +407,9 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         fcntl.flock(lock, fcntl.LOCK_EX)
         if lib.is_file():
             return lib
+        same = None if sketch else _same_code(model, *keyed, key_flags, root, variant)
+        if same is not None and same.is_file():
+            return _adopt(same, out_dir, sources)
         tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=out_dir.parent))
         from w2r.codegen.progress import progress
         # The first build takes seconds (LTO link included): say so on a terminal.
@@ -416,11 +426,71 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
                 _run(link, "linking the HIL library", verbose)
                 advance()
             (tmp / "sources.txt").write_text("\n".join(str(s) for s in sources) + "\n")
+            if same is not None:
+                _keep(tmp / LIB_NAME, same)
             os.replace(tmp, out_dir)
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
     return lib
+
+
+def _same_code(model, sources, headers, key_flags, root, variant):
+    """Where the library of this firmware code is kept under a second key:
+    the tables as rendered with a fixed source name (the spec's file name
+    is quoted in their comments only), the other sources and headers, the
+    flags and the compiler. Two specs that differ only in what the firmware
+    does not compile in (the twin's plant, a fit's provenance notes, their
+    file names) then share one library instead of compiling and linking
+    the same code twice: the input key (build_key, input_key) is what
+    a hit is found by without rendering; this one is looked up on its miss
+    only (a render, ~10 ms, against seconds of compiling)."""
+    from w2r.codegen.render import render_all
+
+    from .specview import full_model
+    files, _, _ = render_all(full_model(model), "<spec>")
+    h = hashlib.sha256()
+    h.update(_compiler_stamp().encode() + b"\0")
+    for name in sorted(files):
+        h.update(name.encode() + b"\0" + files[name].encode() + b"\0")
+    h.update(build_key(sources, headers, key_flags, root, compiler=False).encode())
+    return cache_root(root) / "libs" / ("%s-%s.so" % (h.hexdigest()[:20], variant))
+
+
+def _keep(built, same):
+    """Put a just-linked library where _same_code finds it (a hard link, a
+    copy where links are refused); a cache that cannot be written only
+    costs a later build."""
+    part = same.parent / (".tmp-%d-%s" % (os.getpid(), same.name))
+    try:
+        same.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.link(built, part)
+        except OSError:
+            shutil.copyfile(built, part)
+        os.replace(part, same)
+    except OSError:
+        pass
+    finally:
+        if part.exists():
+            part.unlink()
+
+
+def _adopt(same, out_dir, sources):
+    """out_dir holding the library kept at same (the same code under
+    another input key), whole or not at all."""
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=out_dir.parent))
+    try:
+        try:
+            os.link(same, tmp / LIB_NAME)
+        except OSError:
+            shutil.copyfile(same, tmp / LIB_NAME)
+        (tmp / "sources.txt").write_text("\n".join(str(s) for s in sources) + "\n")
+        os.replace(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out_dir / LIB_NAME
 
 
 def _rel(path, root):

@@ -109,3 +109,23 @@ def test_the_shim_objects_are_shared_by_every_spec(tmp_path):
     asan = hilbuild._shared_objects(root, "asan", hilbuild.COMMON_FLAGS + hilbuild.VARIANTS["asan"], gen, mj_inc,
                                     mj_version)
     assert not set(o for o, _ in asan.values()) & set(shared[SPEC].values())
+
+
+def test_a_spec_differing_only_in_what_the_firmware_does_not_compile_in_shares_the_library(tmp_path, monkeypatch):
+    # The twin's motor and the file name are not in the firmware's tables:
+    # the second spec's build compiles and links nothing and loads the same
+    # code (a changed rate, in the tables, is its own build: the test above).
+    text = open(SPEC, encoding="utf-8").read()
+    assert text.count("  no_load_rpm: 60") == 1
+    a, b = tmp_path / "owner.yaml", tmp_path / "fitted.yaml"
+    a.write_text(text.replace("  no_load_rpm: 60", "  no_load_rpm: 55"), encoding="utf-8")
+    b.write_text(text.replace("  no_load_rpm: 60", "  no_load_rpm: 50.5"), encoding="utf-8")
+    first = hilbuild.build("normal", spec=str(a))
+
+    def no_compiler(*a, **k):
+        raise AssertionError("the same firmware code must not be compiled again")
+    monkeypatch.setattr(subprocess, "Popen", no_compiler)
+    monkeypatch.setattr(hilbuild, "_run", no_compiler)
+    lib = hilbuild.build("normal", spec=str(b))
+    assert lib != first and os.path.samefile(lib, first)     # one file in the cache, two keys
+    assert lib == hilbuild.build("normal", spec=str(b))
