@@ -93,7 +93,9 @@ class Emulator:
 
     def __init__(self, recording, model, spec_path, loop=False, faults=(), noise=0.0, seed=1,
                  sanitize=False, sketch=False, physics=None, leg_start=None, osc_error_pct=0.0, bod=0,
-                 wifi=None, wiring=()):
+                 wifi=None, wiring=(), lib=None):
+        """lib: the library build() gave for this spec and variant, when a
+        caller running many sessions of one spec file found it once."""
         from .specview import SpecView
         from .stand import apply_wiring, dead_encoders
         self.model = model
@@ -104,7 +106,8 @@ class Emulator:
             from w2r.codegen.protocol import layout_dict
             self.layout = layout_dict(model)
         initial = check_leg_start(model, leg_start or {})
-        lib = hilbuild.build("asan" if sanitize else "normal", sketch=sketch, spec=spec_path, model=model)
+        if lib is None:
+            lib = hilbuild.build("asan" if sanitize else "normal", sketch=sketch, spec=spec_path, model=model)
         try:
             cfg = config_from_spec(model, loop=loop, initial_deg=initial, osc_error=osc_error_pct / 100.0)
             apply_wiring(cfg, wiring)

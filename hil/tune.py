@@ -205,7 +205,7 @@ def space(model, gait: str, selection=()) -> list:
 _LOCK = threading.Lock()   # the firmware is one set of globals per process
 # The spec as a file and its model in this process (a Dask worker may be on
 # another machine): one per process, shared with the ensembles.
-from .studies.ensemble import _spec_here  # noqa: E402
+from .studies.ensemble import _lib_here, _spec_here  # noqa: E402
 
 
 def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, duration_s: float) -> dict:
@@ -215,7 +215,7 @@ def run_scenario(spec_path, model, values: dict, sc: Scenario, gait: str, durati
     args = SimpleNamespace(friction=sc.friction, slope_deg=sc.slope_deg, step=sc.step,
                            imu_noise=sc.imu_noise, seed=sc.seed)
     physics = session.twin_physics(model, args, True)
-    emu = session.Emulator(None, model, spec_path, physics=physics)
+    emu = session.Emulator(None, model, spec_path, physics=physics, lib=_lib_here(spec_path, model))
     settings = session.param_ids(emu.layout, sorted(values.items()))
     result = session.replay(emu, [(MODE_AT_S, gait)], duration_s, params=settings)
     try:

@@ -157,6 +157,20 @@ def _spec_here(spec_text, spec_name):
     return _SPECS[key]
 
 
+_LIBS: dict = {}
+
+
+def _lib_here(path, model):
+    """The native build of a spec file _spec_here wrote, found once per
+    process: that file never changes, so every run of a study is the same
+    build, and build()'s hit path (it hashes every source and header) was
+    ~9 ms of each twin run, a sixth of a fit's trial."""
+    if path not in _LIBS:
+        from w2r.hil import build as hilbuild
+        _LIBS[path] = str(hilbuild.build("normal", spec=path, model=model))
+    return _LIBS[path]
+
+
 def measure(result, model, gait):
     """A twin run's figures (w2r-host analyze on its log) and outcome."""
     from .outcome import run_figures
@@ -185,6 +199,7 @@ def run_twin(spec_text, spec_name, member, schedule, duration_s, timestep_s, wor
     from w2r.hil.device import Physics
     from w2r.hil.twin.mjcf import World, build_mjcf, twin_figures
     path, model = _spec_here(spec_text, spec_name)
+    lib = _lib_here(path, model)
     m = with_values(model, member["values"])
     fig = twin_figures(m)
     kw = dict(world)
@@ -199,7 +214,7 @@ def run_twin(spec_text, spec_name, member, schedule, duration_s, timestep_s, wor
     physics = Physics(xml, meta, noise_scale=member.get("noise_scale", 1.0), seed=member["noise_seed"],
                       init_pitch_deg=member["init_pitch_deg"], history=True,
                       imu_tilt_deg=fig["imu_tilt_deg"], figures=fig, loop_cost=loopcost.table(cost_mode))
-    emu = session.Emulator(None, m, path, physics=physics)
+    emu = session.Emulator(None, m, path, physics=physics, lib=lib)
     settings = session.param_ids(emu.layout, sorted((tunables or {}).items()))
     result = session.replay(emu, schedule, duration_s, params=settings)
     if settings:

@@ -58,6 +58,7 @@ Why the numerical settings (see also hil/README.md):
 """
 from __future__ import annotations
 
+import functools
 import math
 
 # numpy, ElementTree and the leg evaluator are imported where the model is
@@ -161,6 +162,26 @@ def _leg_mass_points(geometry, leg, n):
     return 0.5 * (pts[1:] + pts[:-1]), w / w.sum()
 
 
+@functools.lru_cache(maxsize=64)
+def _leg_layout(shape, leg, kg):
+    """CoM (model frame, m) and inertia tensor (about it) of one leg of
+    mass kg: ~400 point masses summed in order, 8 ms a twin run, so each
+    shape is summed once per process (a fit's or tune's trials share it).
+    The tensor is returned read-only: callers share it."""
+    import numpy as np
+    half_depth = BODY_DEPTH_MM / 2000.0
+    mid, frac = _leg_mass_points(shape, leg, 4 * CAPSULES_PER_LEG)
+    m = kg * frac
+    com = (m[:, None] * mid).sum(axis=0) / m.sum()
+    inertia = np.zeros((3, 3))
+    for mi, (x, z) in zip(m, mid - com):
+        # the two outer edge plates, one at each side of the robot
+        for y in (-half_depth, half_depth):
+            inertia += _parallel(mi / 2, (x, y, z))
+    inertia.flags.writeable = False
+    return {"com_m": (float(com[0]), float(com[1])), "inertia": inertia}
+
+
 def mass_layout(model) -> dict:
     """Masses, CoMs (model frame, m) and inertia tensors (about each CoM) of
     the body and both legs of a closed robot."""
@@ -170,18 +191,11 @@ def mass_layout(model) -> dict:
     parts = robot["masses_kg"]
     total = float(robot["mass_kg"])
     leg_kg = {"front": float(parts["front_legs"]), "rear": float(parts["rear_legs"])}
-    half_depth = BODY_DEPTH_MM / 2000.0
-    legs = {}
-    for leg in LEG_NAMES:
-        mid, frac = _leg_mass_points(g, leg, 4 * CAPSULES_PER_LEG)
-        m = leg_kg[leg] * frac
-        com = (m[:, None] * mid).sum(axis=0) / m.sum()
-        inertia = np.zeros((3, 3))
-        for mi, (x, z) in zip(m, mid - com):
-            # the two outer edge plates, one at each side of the robot
-            for y in (-half_depth, half_depth):
-                inertia += _parallel(mi / 2, (x, y, z))
-        legs[leg] = {"mass_kg": leg_kg[leg], "com_m": (float(com[0]), float(com[1])), "inertia": inertia}
+    # the legs' own layout depends on their shape and mass only (not on
+    # the CoM a fit or a tune moves): the geometry without it is the key
+    from dataclasses import replace
+    legs = {leg: {"mass_kg": leg_kg[leg], **_leg_layout(replace(g, y_G=0.0, z_G=0.0), leg, leg_kg[leg])}
+            for leg in LEG_NAMES}
     chassis = float(parts["chassis"])
     rest = total - chassis - leg_kg["front"] - leg_kg["rear"]
     target = np.array([g.y_G, g.z_G]) / 1000.0
