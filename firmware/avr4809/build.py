@@ -443,13 +443,17 @@ def included_libraries(cfg: Config, ours: list[Path]) -> list[Path]:
 
 class Builder:
     def __init__(self, inputs: Inputs, cfg: Config, out: Path, jobs: int, extra: list[Path] = (),
-                 framework_objects: Path | None = None) -> None:
+                 framework_objects: Path | None = None, our_objects: Path | None = None) -> None:
         self.inputs, self.cfg, self.out, self.jobs = inputs, cfg, out, jobs
         self.extra = list(extra)
         # where the core's, the variant's and the libraries' objects are
         # kept between builds (they depend on the framework and the flags,
         # not on our sources): a changed firmware recompiles only itself
         self.framework_objects = framework_objects
+        # where our own sources' objects are kept, under the key of the
+        # whole tree without probes (input_hash): a probe's build compiles
+        # the probe and links, the firmware around it is the tree's
+        self.our_objects = our_objects
         self.device_flags: list[str] = []
 
     def flags_for(self, src: Path, ours: bool, includes: list[str]) -> list[str]:
@@ -469,11 +473,11 @@ class Builder:
             lang = cfg.cxxflags
         return [*self.device_flags, *lang, *cc, *cfg.defines, *inc]
 
-    def compile_all(self, jobs: list[tuple[Path, Path, bool, list[str]]]) -> None:
+    def compile_all(self, jobs: list[tuple[Path, Path, bool, list[str], bool]]) -> None:
         def one(job):
-            src, obj, ours, includes = job
-            if obj.is_file() and not ours:
-                return src, 0, ""  # kept from an earlier build of the same framework and flags
+            src, obj, ours, includes, kept = job
+            if obj.is_file() and kept:
+                return src, 0, ""  # kept from an earlier build of the same inputs and flags
             obj.parent.mkdir(parents=True, exist_ok=True)
             tmp = obj.with_name(f".{obj.name}.{os.getpid()}.tmp")
             tool = "avr-g++" if src.suffix == ".cpp" else "avr-gcc"
@@ -519,12 +523,19 @@ class Builder:
         lib_inc = [str(p) for p in fw_libraries] + [str(lib / "src") for lib in fw_libs]
         ours_inc = [str(fw_src)] + base_inc + lib_inc
 
-        jobs, groups = [], {}
+        jobs, groups, placed = [], {}, []
 
         def add(group, src, base, ours, inc):
-            where = out / "obj" if ours or self.framework_objects is None else self.framework_objects
-            obj = where / group / (str(src.relative_to(base)) + ".o")
-            jobs.append((src, obj, ours, inc))
+            where = (self.our_objects if ours and src not in self.extra else None if ours else
+                     self.framework_objects)
+            rel = Path(group) / (str(src.relative_to(base)) + ".o")
+            obj = (where or out / "obj") / rel
+            jobs.append((src, obj, ours, inc, where is not None))
+            if ours and where is not None:
+                # the build's own obj/ holds every object of ours all the
+                # same (what its checks read), linked from where it is kept
+                placed.append((obj, out / "obj" / rel))
+                obj = out / "obj" / rel
             groups.setdefault(group, []).append(obj)
 
         for s in ours_src:
@@ -545,6 +556,12 @@ class Builder:
             for s in sources_in(d):
                 add("FrameworkArduino", s, d, False, base_inc)
         self.compile_all(jobs)
+        for kept, obj in placed:
+            obj.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                os.link(kept, obj)
+            except OSError:
+                shutil.copyfile(kept, obj)
 
         objects = groups.get("src", []) + groups.get("variant", [])
         libs = [self.archive(g, objs) for g, objs in groups.items() if g not in ("src", "variant")]
@@ -685,7 +702,8 @@ def _build_into(inputs, cfg, key, final, report_file, jobs, extra) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=cache_root()))
     try:
         objects = cache_root() / "framework" / framework_hash(inputs, cfg)
-        report = Builder(inputs, cfg, tmp, jobs or os.cpu_count() or 1, list(extra), objects).build()
+        ours = cache_root() / "ours" / (input_hash(inputs, cfg, []) if extra else key)
+        report = Builder(inputs, cfg, tmp, jobs or os.cpu_count() or 1, list(extra), objects, ours).build()
         report["key"] = key
         report["elf"] = str(final / "firmware.elf")
         (tmp / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
