@@ -26,9 +26,10 @@ objects and models, and a test of one covers the build of the other. The
 replay path never calls into MuJoCo. The MuJoCo version is part of the build
 key.
 
-The shim's objects (``hil/native/*.cpp`` include nothing generated) are
-kept under ``objects/`` in the cache, keyed by their own inputs, so a build
-for another spec compiles only the firmware and links (:func:`_shared_objects`).
+The shim's objects (``hil/native/*.cpp`` include nothing generated and no
+firmware header) are kept under ``objects/`` in the cache, keyed by their
+own inputs, so a build for another spec, and the shim self-test sketch,
+compile only the firmware (or the sketch) and link (:func:`_shared_objects`).
 A spec whose tables render the same as another's (it differs in the twin's
 plant, a fit's notes or its file name only) compiles nothing: the library is
 kept under ``libs/`` by a second key of the rendered code (:func:`_same_code`).
@@ -415,7 +416,7 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         # The first build takes seconds (LTO link included): say so on a terminal.
         what = "native build of the %s%s" % ("shim self-test" if sketch else "firmware",
                                                "" if variant == "normal" else " (%s)" % variant)
-        shared = {} if sketch else _shared_objects(root, variant, flags, gen, mj_inc, mj_version)
+        shared = _shared_objects(root, variant, flags, gen, mj_inc, mj_version)
         try:
             with progress(what, total=len(sources) + 1, unit="steps") as advance:
                 objs = _compile_all(sources, flags, tmp, jobs or os.cpu_count() or 2, verbose, advance, shared)
@@ -515,16 +516,18 @@ def _shared_objects(root, variant, flags, gen, mj_inc, mj_version):
     """{shim source: (its object in the cache, the flags it is compiled with)}.
 
     The shim (hil/native/*.cpp, most of a build's compile time) includes
-    nothing generated from a spec, so its objects are the same for every
-    spec: they are compiled without the generated folder on the include
-    path (a shim file that included a generated header would fail to
-    build, not be shared wrongly) and kept under objects/, keyed by the
-    compiler, the flags, the source and every header the shim can see.
-    A build for another spec (or another checkout of the same sources)
-    then compiles only the firmware and links."""
-    shim_flags = [f for f in flags if f != "-I%s" % gen]
-    fixed = [d for d in include_dirs(root, gen) if d != gen]
-    headers = build_key([], _headers(fixed), [], root, compiler=False)
+    nothing generated from a spec and no firmware header, so its objects
+    are the same for every spec and for the self-test sketch: they are
+    compiled with hil/native/ alone on the include path (a shim file that
+    included anything else would fail to build, not be shared wrongly)
+    and kept under objects/, keyed by the compiler, the flags, the source
+    and every header the shim can see. A build for another spec (or
+    another checkout of the same sources, or the sketch) then compiles
+    only its own sources and links. gen: unused (the shim never sees it)."""
+    at = next((i for i, f in enumerate(flags) if f.startswith("-I") or f == "-isystem"), len(flags))
+    shim_flags = [f for f in flags[:at] if not f.startswith("-I")] + ["-I%s" % NATIVE_DIR] + \
+        [f for f in flags[at:] if not f.startswith("-I")]
+    headers = build_key([], _headers([NATIVE_DIR]), [], root, compiler=False)
     out = {}
     for src in shim_sources():
         src_flags = _src_flags(src, shim_flags)

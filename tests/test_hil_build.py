@@ -87,9 +87,10 @@ def test_a_cached_library_loads_after_the_checkout_that_built_it_is_gone(tmp_pat
 
 
 def test_the_shim_objects_are_shared_by_every_spec(tmp_path):
-    # The shim includes nothing generated: a build for another spec reuses
-    # its objects (same cache path) and compiles them without the spec's
-    # generated folder on the include path; the firmware's are its own.
+    # The shim includes nothing generated: a build for another spec (and
+    # the self-test sketch) reuses its objects (same cache path), compiled
+    # without the spec's generated folder on the include path; the
+    # firmware's are its own.
     text = open(SPEC, encoding="utf-8").read()
     other = tmp_path / "slow.yaml"
     other.write_text(text.replace("  rate_hz: 100", "  rate_hz: 25"), encoding="utf-8")
@@ -105,6 +106,12 @@ def test_the_shim_objects_are_shared_by_every_spec(tmp_path):
         assert all("-I%s" % gen not in f for _, f in objs.values())
         shared[spec] = {src: obj for src, (obj, _) in objs.items()}
     assert shared[SPEC] == shared[str(other)]
+    # the shim self-test sketch links the same shim objects
+    sketch_flags = (hilbuild.COMMON_FLAGS + hilbuild.VARIANTS["normal"]
+                    + ["-I%s" % d for d in (hilbuild.NATIVE_DIR, hilbuild.SKETCH_DIR)] + ["-isystem", str(mj_inc)])
+    sketch = hilbuild._shared_objects(root, "normal", sketch_flags, None, mj_inc, mj_version)
+    assert {src: obj for src, (obj, _) in sketch.items()} == shared[SPEC]
+    assert all("-I%s" % hilbuild.SKETCH_DIR not in f for _, f in sketch.values())
     assert hilbuild.generate(SPEC, root) != hilbuild.generate(str(other), root)
     asan = hilbuild._shared_objects(root, "asan", hilbuild.COMMON_FLAGS + hilbuild.VARIANTS["asan"], gen, mj_inc,
                                     mj_version)
