@@ -151,17 +151,37 @@ def _compose_fast(text: str):
     if not getattr(yaml, "__with_libyaml__", False) or not _UNUSUAL.isdisjoint(text):
         return _SLOW
     try:
-        depth = 0
-        for ev in yaml.parse(text, Loader=yaml.CSafeLoader):
-            if isinstance(ev, yaml.CollectionStartEvent):
-                depth += 1
-                if depth >= MAX_DEPTH // 2:
-                    return _SLOW
-            elif isinstance(ev, yaml.CollectionEndEvent):
-                depth -= 1
+        if _depth_reaches(text, MAX_DEPTH // 2):
+            return _SLOW
         return yaml.compose(text, Loader=yaml.CSafeLoader)
     except (yaml.YAMLError, ValueError, RecursionError):
         return _SLOW
+
+
+def _depth_reaches(text: str, limit: int) -> bool:
+    """Whether text's collections nest limit deep, from libyaml's events.
+    The parser's own get_event, classes compared by identity: yaml.parse's
+    generator (check_event, then get_event) and isinstance against the
+    event base classes took twice as long, a quarter of a spec's load."""
+    parser = yaml.CSafeLoader(text)
+    get = parser.get_event
+    starts = (yaml.MappingStartEvent, yaml.SequenceStartEvent)
+    ends = (yaml.MappingEndEvent, yaml.SequenceEndEvent)
+    end = yaml.StreamEndEvent
+    depth = 0
+    try:
+        while True:
+            c = get().__class__
+            if c in starts:
+                depth += 1
+                if depth >= limit:
+                    return True
+            elif c in ends:
+                depth -= 1
+            elif c is end:
+                return False
+    finally:
+        parser.dispose()
 
 
 # Tags whose values are built by calling their constructor directly:
