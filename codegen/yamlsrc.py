@@ -18,6 +18,7 @@ from __future__ import annotations
 # never parses YAML.
 yaml = None
 _LOADER = None
+_CLOADER = None
 
 Pos = tuple  # (line, col), both 1-based
 
@@ -123,12 +124,45 @@ def _loader_class(yaml):
 
 def _parser():
     """The composer class, importing PyYAML on first use."""
-    global yaml, _LOADER
+    global yaml, _LOADER, _CLOADER
     if _LOADER is None:
         import yaml as pyyaml
         yaml = pyyaml
         _LOADER = _loader_class(pyyaml)
+        if getattr(pyyaml, "__with_libyaml__", False):
+            _CLOADER = _c_loader_class(pyyaml)
     return _LOADER
+
+
+# Scalars whose tag is remembered (value, plain/quoted): the resolver is
+# a pure function of them (SafeLoader has no path resolvers), and a spec's
+# values repeat (units, booleans, the same numbers) across a load and
+# across the specs of one process. Short values only, and a bounded count.
+_RESOLVED_MAX = 4096
+_RESOLVED_LEN = 64
+
+
+def _c_loader_class(yaml):
+    base = yaml.CSafeLoader.resolve
+    resolved: dict = {}
+
+    class _CLoader(yaml.CSafeLoader):
+        """CSafeLoader whose composer (C) asks the Python resolver once per
+        distinct short scalar: ~600 regex resolutions were a fifth of
+        composing gait.yaml. The tags are the resolver's own."""
+
+        def resolve(self, kind, value, implicit):
+            if kind is not yaml.ScalarNode or len(value) > _RESOLVED_LEN:
+                return base(self, kind, value, implicit)
+            key = (value, implicit)
+            tag = resolved.get(key)
+            if tag is None:
+                if len(resolved) >= _RESOLVED_MAX:
+                    resolved.clear()
+                tag = resolved[key] = base(self, kind, value, implicit)
+            return tag
+    # a path resolver would make a tag depend on where the scalar sits
+    return yaml.CSafeLoader if yaml.CSafeLoader.yaml_path_resolvers else _CLoader
 
 
 _SLOW = object()
@@ -153,7 +187,7 @@ def _compose_fast(text: str):
     try:
         if _depth_reaches(text, MAX_DEPTH // 2):
             return _SLOW
-        return yaml.compose(text, Loader=yaml.CSafeLoader)
+        return yaml.compose(text, Loader=_CLOADER)
     except (yaml.YAMLError, ValueError, RecursionError):
         return _SLOW
 
