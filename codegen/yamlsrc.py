@@ -223,6 +223,9 @@ def _depth_reaches(text: str, limit: int) -> bool:
 # collections, which _Builder makes itself, and was a third of the build.
 # Every other tag (timestamps, binary, errors) goes through it.
 _PLAIN_TAGS = tuple(f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null"))
+# construct_yaml_str of a scalar node is its value (construct_scalar's own
+# return): most of a spec's scalars (every key) are taken as they are.
+_STR_TAG = _PLAIN_TAGS[0]
 
 
 _TAG_WANTS = {"int": "an integer (e.g. 3, -2, 0x1f)", "float": "a number (e.g. 1.5, -2e3, .inf)",
@@ -276,6 +279,8 @@ class _Builder:
         return self._scalar(node)
 
     def _scalar(self, node):
+        if node.tag == _STR_TAG:
+            return node.value
         if node.tag == "!secret":   # a name in secrets.yaml (codegen/wifi.py), never its value
             from .wifi import Secret
             return Secret(str(node.value).strip(), self._p(node))
