@@ -18,6 +18,7 @@ from __future__ import annotations
 # never parses YAML.
 yaml = None
 _LOADER = None
+_CLOADER = None
 
 Pos = tuple  # (line, col), both 1-based
 
@@ -123,12 +124,45 @@ def _loader_class(yaml):
 
 def _parser():
     """The composer class, importing PyYAML on first use."""
-    global yaml, _LOADER
+    global yaml, _LOADER, _CLOADER
     if _LOADER is None:
         import yaml as pyyaml
         yaml = pyyaml
         _LOADER = _loader_class(pyyaml)
+        if getattr(pyyaml, "__with_libyaml__", False):
+            _CLOADER = _c_loader_class(pyyaml)
     return _LOADER
+
+
+# Scalars whose tag is remembered (value, plain/quoted): the resolver is
+# a pure function of them (SafeLoader has no path resolvers), and a spec's
+# values repeat (units, booleans, the same numbers) across a load and
+# across the specs of one process. Short values only, and a bounded count.
+_RESOLVED_MAX = 4096
+_RESOLVED_LEN = 64
+
+
+def _c_loader_class(yaml):
+    base = yaml.CSafeLoader.resolve
+    resolved: dict = {}
+
+    class _CLoader(yaml.CSafeLoader):
+        """CSafeLoader whose composer (C) asks the Python resolver once per
+        distinct short scalar: ~600 regex resolutions were a fifth of
+        composing gait.yaml. The tags are the resolver's own."""
+
+        def resolve(self, kind, value, implicit):
+            if kind is not yaml.ScalarNode or len(value) > _RESOLVED_LEN:
+                return base(self, kind, value, implicit)
+            key = (value, implicit)
+            tag = resolved.get(key)
+            if tag is None:
+                if len(resolved) >= _RESOLVED_MAX:
+                    resolved.clear()
+                tag = resolved[key] = base(self, kind, value, implicit)
+            return tag
+    # a path resolver would make a tag depend on where the scalar sits
+    return yaml.CSafeLoader if yaml.CSafeLoader.yaml_path_resolvers else _CLoader
 
 
 _SLOW = object()
@@ -151,17 +185,37 @@ def _compose_fast(text: str):
     if not getattr(yaml, "__with_libyaml__", False) or not _UNUSUAL.isdisjoint(text):
         return _SLOW
     try:
-        depth = 0
-        for ev in yaml.parse(text, Loader=yaml.CSafeLoader):
-            if isinstance(ev, yaml.CollectionStartEvent):
-                depth += 1
-                if depth >= MAX_DEPTH // 2:
-                    return _SLOW
-            elif isinstance(ev, yaml.CollectionEndEvent):
-                depth -= 1
-        return yaml.compose(text, Loader=yaml.CSafeLoader)
+        if _depth_reaches(text, MAX_DEPTH // 2):
+            return _SLOW
+        return yaml.compose(text, Loader=_CLOADER)
     except (yaml.YAMLError, ValueError, RecursionError):
         return _SLOW
+
+
+def _depth_reaches(text: str, limit: int) -> bool:
+    """Whether text's collections nest limit deep, from libyaml's events.
+    The parser's own get_event, classes compared by identity: yaml.parse's
+    generator (check_event, then get_event) and isinstance against the
+    event base classes took twice as long, a quarter of a spec's load."""
+    parser = yaml.CSafeLoader(text)
+    get = parser.get_event
+    starts = (yaml.MappingStartEvent, yaml.SequenceStartEvent)
+    ends = (yaml.MappingEndEvent, yaml.SequenceEndEvent)
+    end = yaml.StreamEndEvent
+    depth = 0
+    try:
+        while True:
+            c = get().__class__
+            if c in starts:
+                depth += 1
+                if depth >= limit:
+                    return True
+            elif c in ends:
+                depth -= 1
+            elif c is end:
+                return False
+    finally:
+        parser.dispose()
 
 
 # Tags whose values are built by calling their constructor directly:
@@ -169,6 +223,9 @@ def _compose_fast(text: str):
 # collections, which _Builder makes itself, and was a third of the build.
 # Every other tag (timestamps, binary, errors) goes through it.
 _PLAIN_TAGS = tuple(f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null"))
+# construct_yaml_str of a scalar node is its value (construct_scalar's own
+# return): most of a spec's scalars (every key) are taken as they are.
+_STR_TAG = _PLAIN_TAGS[0]
 
 
 _TAG_WANTS = {"int": "an integer (e.g. 3, -2, 0x1f)", "float": "a number (e.g. 1.5, -2e3, .inf)",
@@ -222,6 +279,8 @@ class _Builder:
         return self._scalar(node)
 
     def _scalar(self, node):
+        if node.tag == _STR_TAG:
+            return node.value
         if node.tag == "!secret":   # a name in secrets.yaml (codegen/wifi.py), never its value
             from .wifi import Secret
             return Secret(str(node.value).strip(), self._p(node))

@@ -26,9 +26,13 @@ objects and models, and a test of one covers the build of the other. The
 replay path never calls into MuJoCo. The MuJoCo version is part of the build
 key.
 
-The shim's objects (``hil/native/*.cpp`` include nothing generated) are
-kept under ``objects/`` in the cache, keyed by their own inputs, so a build
-for another spec compiles only the firmware and links (:func:`_shared_objects`).
+The shim's objects (``hil/native/*.cpp`` include nothing generated and no
+firmware header) are kept under ``objects/`` in the cache, keyed by their
+own inputs, so a build for another spec, and the shim self-test sketch,
+compile only the firmware (or the sketch) and link (:func:`_shared_objects`).
+A spec whose tables render the same as another's (it differs in the twin's
+plant, a fit's notes or its file name only) compiles nothing: the library is
+kept under ``libs/`` by a second key of the rendered code (:func:`_same_code`).
 
 Variants: ``normal`` (-O2 with link-time optimisation) and ``asan``
 (AddressSanitizer + UBSan; Python must run with libasan preloaded, see
@@ -382,12 +386,16 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         fixed = [d for d in include_dirs(root, Path("<generated>"))]
         key_flags = (COMMON_FLAGS + VARIANTS[variant] + ["-I%s" % _rel(d, root) for d in fixed]
                      + ["mujoco=" + mj_version])
-        key = input_key(spec, sources, _headers([d for d in fixed if d.is_dir()]), key_flags, root)
+        keyed = (sources, _headers([d for d in fixed if d.is_dir()]))
+        key = input_key(spec, *keyed, key_flags, root)
     out_dir = cache_root(root) / ("%s-%s%s" % (key, variant, "-sketch" if sketch else ""))
     lib = out_dir / LIB_NAME
     if lib.is_file():
         return lib
     if not sketch:
+        if model is None:
+            from w2r.codegen import load_spec
+            model = load_spec(str(spec))
         gen = generate(spec, root, model)
         sources = (shim_sources() + sorted((NATIVE_DIR / "with_firmware").glob("*.cpp"))
                    + firmware_sources(root, gen))
@@ -400,12 +408,15 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         fcntl.flock(lock, fcntl.LOCK_EX)
         if lib.is_file():
             return lib
+        same = None if sketch else _same_code(model, *keyed, key_flags, root, variant)
+        if same is not None and same.is_file():
+            return _adopt(same, out_dir, sources)
         tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=out_dir.parent))
         from w2r.codegen.progress import progress
         # The first build takes seconds (LTO link included): say so on a terminal.
         what = "native build of the %s%s" % ("shim self-test" if sketch else "firmware",
                                                "" if variant == "normal" else " (%s)" % variant)
-        shared = {} if sketch else _shared_objects(root, variant, flags, gen, mj_inc, mj_version)
+        shared = _shared_objects(root, variant, flags, gen, mj_inc, mj_version)
         try:
             with progress(what, total=len(sources) + 1, unit="steps") as advance:
                 objs = _compile_all(sources, flags, tmp, jobs or os.cpu_count() or 2, verbose, advance, shared)
@@ -416,11 +427,71 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
                 _run(link, "linking the HIL library", verbose)
                 advance()
             (tmp / "sources.txt").write_text("\n".join(str(s) for s in sources) + "\n")
+            if same is not None:
+                _keep(tmp / LIB_NAME, same)
             os.replace(tmp, out_dir)
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
     return lib
+
+
+def _same_code(model, sources, headers, key_flags, root, variant):
+    """Where the library of this firmware code is kept under a second key:
+    the tables as rendered with a fixed source name (the spec's file name
+    is quoted in their comments only), the other sources and headers, the
+    flags and the compiler. Two specs that differ only in what the firmware
+    does not compile in (the twin's plant, a fit's provenance notes, their
+    file names) then share one library instead of compiling and linking
+    the same code twice: the input key (build_key, input_key) is what
+    a hit is found by without rendering; this one is looked up on its miss
+    only (a render, ~10 ms, against seconds of compiling)."""
+    from w2r.codegen.render import render_all
+
+    from .specview import full_model
+    files, _, _ = render_all(full_model(model), "<spec>")
+    h = hashlib.sha256()
+    h.update(_compiler_stamp().encode() + b"\0")
+    for name in sorted(files):
+        h.update(name.encode() + b"\0" + files[name].encode() + b"\0")
+    h.update(build_key(sources, headers, key_flags, root, compiler=False).encode())
+    return cache_root(root) / "libs" / ("%s-%s.so" % (h.hexdigest()[:20], variant))
+
+
+def _keep(built, same):
+    """Put a just-linked library where _same_code finds it (a hard link, a
+    copy where links are refused); a cache that cannot be written only
+    costs a later build."""
+    part = same.parent / (".tmp-%d-%s" % (os.getpid(), same.name))
+    try:
+        same.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.link(built, part)
+        except OSError:
+            shutil.copyfile(built, part)
+        os.replace(part, same)
+    except OSError:
+        pass
+    finally:
+        if part.exists():
+            part.unlink()
+
+
+def _adopt(same, out_dir, sources):
+    """out_dir holding the library kept at same (the same code under
+    another input key), whole or not at all."""
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=out_dir.parent))
+    try:
+        try:
+            os.link(same, tmp / LIB_NAME)
+        except OSError:
+            shutil.copyfile(same, tmp / LIB_NAME)
+        (tmp / "sources.txt").write_text("\n".join(str(s) for s in sources) + "\n")
+        os.replace(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out_dir / LIB_NAME
 
 
 def _rel(path, root):
@@ -445,16 +516,18 @@ def _shared_objects(root, variant, flags, gen, mj_inc, mj_version):
     """{shim source: (its object in the cache, the flags it is compiled with)}.
 
     The shim (hil/native/*.cpp, most of a build's compile time) includes
-    nothing generated from a spec, so its objects are the same for every
-    spec: they are compiled without the generated folder on the include
-    path (a shim file that included a generated header would fail to
-    build, not be shared wrongly) and kept under objects/, keyed by the
-    compiler, the flags, the source and every header the shim can see.
-    A build for another spec (or another checkout of the same sources)
-    then compiles only the firmware and links."""
-    shim_flags = [f for f in flags if f != "-I%s" % gen]
-    fixed = [d for d in include_dirs(root, gen) if d != gen]
-    headers = build_key([], _headers(fixed), [], root, compiler=False)
+    nothing generated from a spec and no firmware header, so its objects
+    are the same for every spec and for the self-test sketch: they are
+    compiled with hil/native/ alone on the include path (a shim file that
+    included anything else would fail to build, not be shared wrongly)
+    and kept under objects/, keyed by the compiler, the flags, the source
+    and every header the shim can see. A build for another spec (or
+    another checkout of the same sources, or the sketch) then compiles
+    only its own sources and links. gen: unused (the shim never sees it)."""
+    at = next((i for i, f in enumerate(flags) if f.startswith("-I") or f == "-isystem"), len(flags))
+    shim_flags = [f for f in flags[:at] if not f.startswith("-I")] + ["-I%s" % NATIVE_DIR] + \
+        [f for f in flags[at:] if not f.startswith("-I")]
+    headers = build_key([], _headers([NATIVE_DIR]), [], root, compiler=False)
     out = {}
     for src in shim_sources():
         src_flags = _src_flags(src, shim_flags)
