@@ -151,7 +151,7 @@ def test_streamed_summary_is_the_written_logs(tmp_path, model):
         sanitize = self_test_sketch = False
         physics = True
 
-    emu = session._emulator(Args, None, model, SPEC, history=True)
+    emu = session.make_emulator(Args, None, model, SPEC, history=True)
     out = tmp_path / "walk.csv"
     with session.AtomicCsv(str(out)) as sink:
         result = session.replay(emu, [(0.0, "walk"), (2.5, "roll")], 4.0, sink=sink)
