@@ -95,7 +95,7 @@ def test_fit_brings_the_twin_to_the_log_and_writes_a_spec_that_says_where_from(f
     # each stretch between the log's events is compared from the twin's own
     # event (fit.residual), so even the spec's values are not off by a whole
     # phase; the twin's events are read from the rows the log kept and the
-    # legs' stage ends at the first state change's own time (fit._as_logged,
+    # legs' stage ends at the first state change's own time (fit_log.as_logged,
     # reference): the spec's 3.73 deg here, the fitted 0.45 (8.3x). Reading
     # the twin's events from all its rows, it was 4.02 -> 1.53 (2.6x), which
     # this bound fails
