@@ -49,6 +49,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from . import cache_trim
+
 # subprocess is imported where a compiler runs (a cache miss): a warm
 # `w2r-hil run` starts no process and need not import it.
 
@@ -131,6 +133,7 @@ def load_library(path):
         _preloaded.append(ctypes.CDLL(str(mujoco_dist()[1]), mode=os.RTLD_NOW | os.RTLD_GLOBAL))
     tmpdir = tempfile.mkdtemp(prefix="w2r-hil-")
     private = os.path.join(tmpdir, os.path.basename(str(path)))
+    cache_trim.mark_used(path)
     shutil.copyfile(path, private)
     try:
         return ctypes.CDLL(private, mode=os.RTLD_NOW | os.RTLD_LOCAL)
@@ -391,6 +394,7 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
     out_dir = cache_root(root) / ("%s-%s%s" % (key, variant, "-sketch" if sketch else ""))
     lib = out_dir / LIB_NAME
     if lib.is_file():
+        cache_trim.mark_used(lib)
         return lib
     if not sketch:
         if model is None:
@@ -407,10 +411,13 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
     with open(out_dir.parent / (".lock-" + key), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if lib.is_file():
+            cache_trim.mark_used(lib)
             return lib
         same = None if sketch else _same_code(model, *keyed, key_flags, root, variant)
         if same is not None and same.is_file():
-            return _adopt(same, out_dir, sources)
+            lib = _adopt(same, out_dir, sources)
+            cache_trim.mark_used(lib)
+            return lib
         tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=out_dir.parent))
         from w2r.codegen.progress import progress
         # The first build takes seconds (LTO link included): say so on a terminal.
@@ -433,6 +440,10 @@ def build(variant="normal", sketch=False, spec=None, root=None, jobs=None, verbo
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        cache_trim.trim(cache_root(root), LIB_NAME)
+    except OSError:
+        pass      # a cache that cannot be trimmed only takes more room
     return lib
 
 
