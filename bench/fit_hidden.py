@@ -100,14 +100,14 @@ def truth(outdir, name, noise_scale=None):
     from w2r.hil import build
     build.build("normal", spec=SPEC, model=model)
     values = {k: float(v) for k, v in ROBOTS[name].items()}
-    stages = fit.plan_stages(spec, SPEC, model, ref, list((k, (0, 1)) for k in values), 480, 1, None, 0.001)
+    stages = fit.plan_stages(spec, model, ref, list((k, (0, 1)) for k in values), 480, 1, None, 0.001)
     for st in stages:
         dims = [k for k, _ in st["dims"]]
         for seed in (1, 5):
             plan = {"ref": st["ref"], "noise_seed": seed, "timestep_s": 0.001}
             if noise_scale is not None:
                 plan["noise_scale"] = noise_scale
-            r = fit.trial_task(spec, SPEC, {k: values[k] for k in dims} if len(dims) < len(values) else values,
+            r = fit.trial_task(spec, {k: values[k] for k in dims} if len(dims) < len(values) else values,
                                {**plan, "fixed": values})
             res = r["residual"]
             print(f"{name} {st['what'][:40]}... noise seed {seed}: {res['total']:.3f} deg "

@@ -246,11 +246,11 @@ def judge(run: dict, gait: str, min_speed: float) -> Optional[str]:
     return None
 
 
-def trial_task(spec, spec_name, values, scenarios, gait, duration_s, objective, min_speed):
+def trial_task(spec, values, scenarios, gait, duration_s, objective, min_speed):
     """Run one trial (all its scenarios) where this is called: in this
     process or on a Dask worker. Pure in its arguments."""
     with _LOCK:
-        path, model = _spec_here(spec, spec_name)
+        path, model = _spec_here(spec)
         runs = [run_scenario(path, model, values, sc, gait, duration_s) for sc in scenarios]
     key = outcome.objective_key(objective)
     reasons = [f"{r['scenario']}: {why}" for r in runs
@@ -331,7 +331,7 @@ def search(spec_path, dims, scenarios, gait, objective, trials, seed, runner, du
             if why:
                 invalid[t.number] = {"values": vals, "runs": [], "failed": "invalid spec: " + why}
             else:
-                calls.append((spec, spec_path, vals, scenarios, gait, duration_s, objective, min_speed))
+                calls.append((spec, vals, scenarios, gait, duration_s, objective, min_speed))
         ran = iter(runner.map(calls) if calls else [])
         results = [invalid[b.number] if b.number in invalid else next(ran) for b in batch]
         for t, b, r in zip(asked, batch, results):
@@ -685,7 +685,7 @@ def _report(console, args, model, spec_text, dims, scenarios, done, plot, wall):
     if rank:
         _print_tables(console, args, dims, base, rank)
     bf = base.flat()
-    console.print(f"spec's values (trial 0): " + (f"worst {base.result['worst']:.3f}, mean {base.result['mean']:.3f}"
+    console.print("spec's values (trial 0): " + (f"worst {base.result['worst']:.3f}, mean {base.result['mean']:.3f}"
                                                  if base.ok else f"failed: {base.result['failed']}") +
                   f"; flat: {_fmt(bf.get('speed_m_s'))} m/s, CoT {_fmt(bf.get('cot'))}, "
                   f"{bf.get('recoveries', 0)} recoveries")

@@ -417,7 +417,7 @@ class Plan:
               f"suggested states and with the spec's; {len(cands) - len(live)} skipped) in the twin: scenarios {names} ({self.scenario_source}), {self.args.duration:g} s each, "
               f"{runner.workers} worker(s){' at ' + self.args.scheduler if self.args.scheduler else ''}", file=out)
         from w2r.hil.studies.ensemble import spec_bundle
-        calls = [(spec_bundle(self.args.spec, c.text), self.name, {}, self.scenarios, "roll", self.args.duration,
+        calls = [(spec_bundle(self.args.spec, c.text), {}, self.scenarios, "roll", self.args.duration,
                   "cot", self.args.min_speed) for c in live]
         try:
             results = runner.map(calls)

@@ -156,7 +156,7 @@ def spec_bundle(path, text=None) -> tuple:
     return tuple((os.path.relpath(p, top), text) for p, text in files)
 
 
-def _spec_here(spec, spec_name):
+def _spec_here(spec):
     """The spec (a spec_bundle) as files and its model in this process.
     The files go to the build cache under their content's hash, laid out
     as they were so that `extends:` resolves: a tune or an ensemble in a
@@ -211,7 +211,7 @@ def succeeded(run, gait) -> bool:
     return run["recoveries"] == 0 and run["speed_m_s"] >= MIN_SPEED_M_S and run["revolutions"] >= 1
 
 
-def run_twin(spec, spec_name, member, schedule, duration_s, timestep_s, world, tunables=None):
+def run_twin(spec, member, schedule, duration_s, timestep_s, world, tunables=None):
     """One twin run of the spec with member's values, noise seed, start
     pitch and step (the firmware's native build in the loop); returns
     (session result: columns and CSV lines, the model it ran). Shared by the
@@ -219,7 +219,7 @@ def run_twin(spec, spec_name, member, schedule, duration_s, timestep_s, world, t
     from w2r.hil import loopcost, session
     from w2r.hil.device import Physics
     from w2r.hil.twin.mjcf import World, build_mjcf, twin_figures
-    path, model = _spec_here(spec, spec_name)
+    path, model = _spec_here(spec)
     lib = _lib_here(path, model)
     m = with_values(model, member["values"])
     fig = twin_figures(m)
@@ -246,12 +246,12 @@ def run_twin(spec, spec_name, member, schedule, duration_s, timestep_s, world, t
     return result, m
 
 
-def member_task(spec, spec_name, member, schedule, gait, duration_s, timestep_s, world, tunables=None):
+def member_task(spec, member, schedule, gait, duration_s, timestep_s, world, tunables=None):
     """Run one member where this is called (this process or a Dask
     worker); pure in its arguments. tunables: {name: value} set over the
     link at power-up, as `w2r-design tune` sets a trial's values."""
     with _LOCK:
-        result, m = run_twin(spec, spec_name, member, schedule, duration_s, timestep_s, world, tunables)
+        result, m = run_twin(spec, member, schedule, duration_s, timestep_s, world, tunables)
         run = measure(result, m, gait)
     run["ok"] = succeeded(run, gait)
     if member.get("step") is not None:
@@ -259,17 +259,17 @@ def member_task(spec, spec_name, member, schedule, gait, duration_s, timestep_s,
     return run
 
 
-def batch_task(spec, spec_name, members, schedule, gait, duration_s, timestep_s, world):
+def batch_task(spec, members, schedule, gait, duration_s, timestep_s, world):
     """member_task over several members in one call: a Dask task costs the
     client and the scheduler some milliseconds of CPU each, as much as a
     short member's run, so the members go out in a few batches per worker."""
-    return [member_task(spec, spec_name, m, schedule, gait, duration_s, timestep_s, world) for m in members]
+    return [member_task(spec, m, schedule, gait, duration_s, timestep_s, world) for m in members]
 
 
 BATCHES_PER_WORKER = 4     # enough to even out members of different lengths
 
 
-def robust_trial_task(spec, spec_name, values, plan, gait, duration_s, objective, min_speed):
+def robust_trial_task(spec, values, plan, gait, duration_s, objective, min_speed):
     """One `w2r-design tune --robust N` trial: the trial's tunables on every
     member of a fixed ensemble (plan: {"members", "quantile", "timestep_s"}).
     Its score is the quantile of the objective over the members, a failed
@@ -277,7 +277,7 @@ def robust_trial_task(spec, spec_name, values, plan, gait, duration_s, objective
     failure fails the trial); the shape is trial_task's (w2r.hil.tune)."""
     runs = []
     for m in plan["members"]:
-        r = member_task(spec, spec_name, m, [(MODE_AT_S, gait)], gait, duration_s, plan["timestep_s"], {},
+        r = member_task(spec, m, [(MODE_AT_S, gait)], gait, duration_s, plan["timestep_s"], {},
                         tunables=values)
         r["scenario"] = f"member {m['i']}"
         r["ok"] = r["ok"] and r["speed_m_s"] >= min_speed
@@ -479,7 +479,7 @@ def run_cli(args, model_path, out):
     hilbuild.build("normal", spec=model_path, model=model)   # one build, before any worker starts
     runner = runner_mod.make(batch_task, args.workers, args.scheduler)
     size = max(1, math.ceil(len(members) / (runner.workers * BATCHES_PER_WORKER)))
-    calls = [(spec, model_path, members[k:k + size], schedule, gait, duration, timestep, world)
+    calls = [(spec, members[k:k + size], schedule, gait, duration, timestep, world)
              for k in range(0, len(members), size)]
     try:
         runs = [run for batch in runner.map(calls) for run in batch]

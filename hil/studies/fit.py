@@ -168,7 +168,7 @@ TAKE_S = 0.002             # a request sent at t is taken (the firmware's state 
                            # the link's baud rate and the next loop pass (measured on the twin: sent 0.893 s, S1 0.895 s)
 
 
-def _schedule(spec, spec_name, member, ref, timestep_s, offset_s=0.0):
+def _schedule(spec, member, ref, timestep_s, offset_s=0.0):
     """The mode requests for this trial's twin. A first request that
     waited for homing is sent at the twin's own homing end (a run of the
     homing alone, which no request changes: the firmware refuses walk and
@@ -181,7 +181,7 @@ def _schedule(spec, spec_name, member, ref, timestep_s, offset_s=0.0):
     wait = ref.get("wait")
     if not wait:
         return ref["schedule"]
-    pre, _ = ensemble.run_twin(spec, spec_name, member, [], wait["home_s"] + HOME_PAST_S, timestep_s, {})
+    pre, _ = ensemble.run_twin(spec, member, [], wait["home_s"] + HOME_PAST_S, timestep_s, {})
     cols = pre.columns
     rows = [line.split(",") for line in pre.lines]
     at = {c: cols.index(c) for c in ("t_s", "mode", "front_duty", "rear_duty")}
@@ -195,7 +195,7 @@ def _schedule(spec, spec_name, member, ref, timestep_s, offset_s=0.0):
     return [(round(home + wait["after_s"] - TAKE_S + offset_s, 6), wait["mode"])] + list(ref["schedule"][1:])
 
 
-def trial_task(spec, spec_name, values, plan):
+def trial_task(spec, values, plan):
     """One fit trial where this is called (this process or a Dask worker):
     the twin with these values and plan's noise seed, driven by the log's
     mode requests, against the log's rows. Pure in its arguments."""
@@ -204,8 +204,8 @@ def trial_task(spec, spec_name, values, plan):
               "noise_scale": plan.get("noise_scale", 1.0), "init_pitch_deg": 0.0, "step": None}
     ref = plan["ref"]
     with ensemble._LOCK:
-        schedule = _schedule(spec, spec_name, member, ref, plan["timestep_s"], plan.get("take_offset_s", 0.0))
-        result, _ = ensemble.run_twin(spec, spec_name, member, schedule, ref["end_s"] + RUN_PAST_S,
+        schedule = _schedule(spec, member, ref, plan["timestep_s"], plan.get("take_offset_s", 0.0))
+        result, _ = ensemble.run_twin(spec, member, schedule, ref["end_s"] + RUN_PAST_S,
                                       plan["timestep_s"], {})
         r = residual(result, ref)
     if not plan.get("series"):
@@ -253,14 +253,14 @@ POLISH_APART = 0.1         # ... distinct: at least this far apart in unit coord
 LOCAL_SIGMA = 0.04         # the local CMA-ES after the polish: its first step, in estimate widths
 
 
-def cma_rounds(cma, until, by, dims, done, spec, spec_path, plan, runner, on_trial):
+def cma_rounds(cma, until, by, dims, done, spec, plan, runner, on_trial):
     """Trials from CMA-ES generations until done holds `until`; a last,
     partial generation is run but not told (cmaes takes whole ones)."""
     while len(done) < until:
         n = min(cma.population_size, until - len(done))
         xs = [cma.ask() for _ in range(cma.population_size)]
         vals = [{k: _from_unit(k, x[j], lo, hi) for j, (k, (lo, hi)) in enumerate(dims)} for x in xs[:n]]
-        results = runner.map([(spec, spec_path, v, plan) for v in vals])
+        results = runner.map([(spec, v, plan) for v in vals])
         for r in results:
             done.append({"number": len(done), "by": by, **r})
             if on_trial:
@@ -295,7 +295,7 @@ def _from_unit(k, u, lo, hi):
     return lo + u * (hi - lo)
 
 
-def search(spec, spec_path, model, ref, dims, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
+def search(spec, model, ref, dims, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
            polish_share=POLISH_SHARE, starts=POLISH_STARTS):
     """Optuna TPE over dims [(key, (lo, hi))] for TPE_SHARE of the trials
     (trial 0 the spec's own values), then CMA-ES (the cmaes package) from
@@ -322,7 +322,7 @@ def search(spec, spec_path, model, ref, dims, trials, seed, runner, timestep_s, 
         calls = []
         for t in asked:
             vals = {k: t.suggest_float(k, lo, hi, log=_log_scale(lo, hi)) for k, (lo, hi) in dims}
-            calls.append((spec, spec_path, vals, plan))
+            calls.append((spec, vals, plan))
         for t, r in zip(asked, runner.map(calls)):
             study.tell(t, r["residual"]["total"])
             done.append({"number": len(done), "by": "TPE", **r})
@@ -335,13 +335,13 @@ def search(spec, spec_path, model, ref, dims, trials, seed, runner, timestep_s, 
     start = min(done, key=lambda d: (d["residual"]["total"], d["number"]))
     mean = np.array([_to_unit(k, start["values"][k], lo, hi) for k, (lo, hi) in dims])
     cma = CMA(mean=mean, sigma=CMA_SIGMA, bounds=np.array([[0.0, 1.0]] * len(dims)), seed=seed)
-    cma_rounds(cma, trials - n_polish, "CMA-ES", dims, done, spec, spec_path, plan, runner, on_trial)
+    cma_rounds(cma, trials - n_polish, "CMA-ES", dims, done, spec, plan, runner, on_trial)
     if n_polish:
-        polish(spec, spec_path, ref, dims, done, trials, seed, runner, timestep_s, on_trial, fixed, starts)
+        polish(spec, ref, dims, done, trials, seed, runner, timestep_s, on_trial, fixed, starts)
     return done
 
 
-def polish(spec, spec_path, ref, dims, done, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
+def polish(spec, ref, dims, done, trials, seed, runner, timestep_s, on_trial=None, fixed=None,
            n_starts=POLISH_STARTS):
     """scipy's least_squares (trust region reflective, the estimates'
     bounds) on the residual series from the best POLISH_STARTS distinct
@@ -388,7 +388,7 @@ def polish(spec, spec_path, ref, dims, done, trials, seed, runner, timestep_s, o
             new = [x for x in dict.fromkeys(todo) if x not in cache]
             if len(done) + len(new) > stop_at:
                 raise Spent
-            for x, r in zip(new, runner.map([(spec, spec_path, values_at(x), plan) for x in new])):
+            for x, r in zip(new, runner.map([(spec, values_at(x), plan) for x in new])):
                 series = np.array(r["residual"].pop("series"))
                 cache[x] = series
                 done.append({"number": len(done), "by": "least squares", **r})
@@ -417,20 +417,20 @@ def polish(spec, spec_path, ref, dims, done, trials, seed, runner, timestep_s, o
         plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "fixed": fixed or {}}
         cma = CMA(mean=np.clip(units(best), 0.0, 1.0), sigma=LOCAL_SIGMA,
                   bounds=np.array([[0.0, 1.0]] * len(dims)), seed=seed + 1)
-        cma_rounds(cma, trials, "local CMA-ES", dims, done, spec, spec_path, plan, runner, on_trial)
+        cma_rounds(cma, trials, "local CMA-ES", dims, done, spec, plan, runner, on_trial)
 
 
-def noise_floor(spec, spec_path, ref, values, seed, n_seeds, runner, timestep_s, fixed=None):
+def noise_floor(spec, ref, values, seed, n_seeds, runner, timestep_s, fixed=None):
     """The best values' residuals over n_seeds other IMU noise seeds, and,
     where the first request waited for homing, with it taken a row step
     earlier and later: the host sends it on a telemetry frame, so when in
     that step it arrives is not the robot's to say (on the legs'
     deterministic stage this is the only spread there is)."""
-    calls = [(spec, spec_path, values, {"ref": ref, "noise_seed": seed + 1000 + k, "timestep_s": timestep_s,
+    calls = [(spec, values, {"ref": ref, "noise_seed": seed + 1000 + k, "timestep_s": timestep_s,
                                              "fixed": fixed or {}})
              for k in range(n_seeds)]
     if ref.get("wait"):
-        calls += [(spec, spec_path, values, {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s,
+        calls += [(spec, values, {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s,
                                                   "fixed": fixed or {}, "take_offset_s": dt})
                   for dt in (-ref["step_s"], ref["step_s"])]
     return [r["residual"] for r in runner.map(calls)]
@@ -460,11 +460,11 @@ def jacobian_points(best_values, dims, steps):
     return out
 
 
-def series_calls(spec, spec_path, ref, points, best, seed, timestep_s, fixed=None):
+def series_calls(spec, ref, points, best, seed, timestep_s, fixed=None):
     """The best and the Jacobian's points, each returning its residual
     series at the best's phase shift (so the series are comparable)."""
     plan = {"ref": ref, "noise_seed": seed, "timestep_s": timestep_s, "series": True, "fixed": fixed or {}}
-    return [(spec, spec_path, vals, plan) for vals in [best["values"]] + [v for _, _, v in points]]
+    return [(spec, vals, plan) for vals in [best["values"]] + [v for _, _, v in points]]
 
 
 def curvature(dims, points, series):
@@ -603,7 +603,7 @@ PROFILE_NFEV = 3            # least_squares evaluations (each a Jacobian of the 
 PROFILE_PAST = 2            # held values over the threshold walked past the first (three in a row end a side)
 
 
-def profile(spec, spec_path, ref, dims, best, keys, threshold, seed, runner, timestep_s, fixed=None, done=(),
+def profile(spec, ref, dims, best, keys, threshold, seed, runner, timestep_s, fixed=None, done=(),
             inv=None):
     """Profile likelihood of each key in keys: the key held at values
     PROFILE_STEP apart from the best outward, either way to the estimate's
@@ -654,7 +654,7 @@ def profile(spec, spec_path, ref, dims, best, keys, threshold, seed, runner, tim
         def run(xs):
             todo = [tuple(np.round(x, 12)) for x in xs]
             new = [x for x in dict.fromkeys(todo) if x not in cache]
-            for x, r in zip(new, runner.map([(spec, spec_path, values_at(x), plan) for x in new])):
+            for x, r in zip(new, runner.map([(spec, values_at(x), plan) for x in new])):
                 cache[x] = np.array(r["residual"]["series"])
                 pool.append({"values": values_at(x), "total": math.sqrt(float(np.mean(cache[x] ** 2)))})
             runs[k] = runs.get(k, 0) + len(new)
@@ -795,7 +795,7 @@ def _upto(ref, t_end, channels=CHANNELS):
     return out
 
 
-def plan_stages(spec, spec_path, model, ref, dims, trials, seed, runner, timestep_s):
+def plan_stages(spec, model, ref, dims, trials, seed, runner, timestep_s):
     """The fit's stages. The log's legs, until the IMU's noise first
     reaches them (homing at a fixed duty, the PIDs closing the legs, the
     rest before the first roll: no guard on theta_G has fired yet), are a
@@ -837,13 +837,13 @@ def plan_stages(spec, spec_path, model, ref, dims, trials, seed, runner, timeste
                      "motor constants held at stage 1's"}]
 
 
-def fit_stage(spec, spec_path, model, ref, dims, trials, seed, n_seeds, runner, timestep, fixed, polish,
+def fit_stage(spec, model, ref, dims, trials, seed, n_seeds, runner, timestep, fixed, polish,
               profile_keys=()):
     """One stage: the search, the noise floor, the curvature and the intervals."""
-    done = search(spec, spec_path, model, ref, dims, trials, seed, runner, timestep,
+    done = search(spec, model, ref, dims, trials, seed, runner, timestep,
                   on_trial=_progress(trials), fixed=fixed, polish_share=polish[0], starts=polish[1])
     best = min(done, key=lambda d: (d["residual"]["total"], d["number"]))
-    floor = noise_floor(spec, spec_path, ref, best["values"], seed, n_seeds, runner, timestep, fixed)
+    floor = noise_floor(spec, ref, best["values"], seed, n_seeds, runner, timestep, fixed)
     sq = [r["total"] ** 2 for r in floor]
     # the noise's own spread of the mean square residual: the same values
     # over other IMU noise seeds (and the best's own) differ by this much,
@@ -853,7 +853,7 @@ def fit_stage(spec, spec_path, model, ref, dims, trials, seed, n_seeds, runner, 
     for _ in range(JAC_ROUNDS):
         points = jacobian_points(best["values"], dims, steps)
         series = [r["residual"]["series"]
-                  for r in runner.map(series_calls(spec, spec_path, ref, points, best, seed, timestep, fixed))]
+                  for r in runner.map(series_calls(spec, ref, points, best, seed, timestep, fixed))]
         inv, loose, J = curvature(dims, points, series)
         h = half_widths(dims, inv.tolist(), loose, delta)
         last, steps = steps, {k: min(max(JAC_STEPS[1] if h[k] is None else h[k], JAC_STEPS[0]), JAC_STEPS[1])
@@ -865,7 +865,7 @@ def fit_stage(spec, spec_path, model, ref, dims, trials, seed, n_seeds, runner, 
     # the deterministic stage's trials count within the residual's roughness too (intervals): so does the profile
     p_thr = math.sqrt(best["residual"]["total"] ** 2 + max(delta, SD_K * surf[1])) \
         if surf is not None and ref.get("channels") == ("front", "rear") else threshold
-    prof = profile(spec, spec_path, ref, dims, best, profile_keys, p_thr, seed, runner, timestep, fixed, done,
+    prof = profile(spec, ref, dims, best, profile_keys, p_thr, seed, runner, timestep, fixed, done,
                    inv.tolist())
     for k, p in prof.items():
         fitted_iv[k] = (min(fitted_iv[k][0], p["interval"][0]), max(fitted_iv[k][1], p["interval"][1]))
@@ -920,10 +920,10 @@ def run_cli(args, out=None) -> int:
     hilbuild.build("normal", spec=args.gait, model=model)   # one build, before any worker starts
     runner = runner_mod.make(trial_task, args.workers or 1, args.scheduler)
     try:
-        stages = plan_stages(spec, args.gait, model, ref, dims, args.trials, args.seed, runner, timestep)
+        stages = plan_stages(spec, model, ref, dims, args.trials, args.seed, runner, timestep)
         fixed, results = {}, []
         for st in stages:
-            res = fit_stage(spec, args.gait, model, st["ref"], st["dims"], st["trials"], args.seed, args.seeds,
+            res = fit_stage(spec, model, st["ref"], st["dims"], st["trials"], args.seed, args.seeds,
                             runner, timestep, fixed, st.get("polish", (POLISH_SHARE, POLISH_STARTS)),
                             st.get("profile", ()))
             fixed = {**fixed, **res["best"]["values"]}
