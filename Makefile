@@ -5,7 +5,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: demo test codegen avr avr4809 bench bench-hostile clean
+.PHONY: demo test test-slow test-all codegen avr avr4809 bench bench-hostile clean
 
 # uv (from PyPI, into the venv) installs the package and its dependencies:
 # about 2 s from its cache against pip's 20 s, most of which was pip
@@ -46,8 +46,20 @@ demo: $(STAMP)
 # rebuilds nothing. worksteal: a worker that runs out takes the tail of
 # another's queue (tests/conftest.py puts the longest tests first, so that
 # tail is short ones).
+PYTEST = $(BIN)/python -m pytest -q -n $$(( $$(nproc) + 1 )) --dist worksteal
+
+# `make test` is the developer's loop: every test but those marked slow
+# (pyproject.toml: over 1 s of CPU or 3 s of wall each; bench/bench_suite.py
+# measures which). `make test-slow` runs the slow ones, `make test-all`
+# both in one run; CI (.ci/run) runs `make test`, then `make test-slow`.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n $$(( $$(nproc) + 1 )) --dist worksteal
+	$(PYTEST) -m "not slow"
+
+test-slow: $(STAMP)
+	$(PYTEST) -m slow
+
+test-all: $(STAMP)
+	$(PYTEST)
 
 avr:
 	$(MAKE) -C firmware/avr

@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
@@ -153,6 +155,7 @@ def test_a_helper_is_found_and_wrapped_for_the_proof():
     assert "twice" not in unit and "reset" not in unit
 
 
+@pytest.mark.slow
 def test_z3_compares_what_a_method_leaves_in_its_object():
     """ir_smt on a method (mutate_firmware's proof for a mutant inside one,
     such as Pid::configure's window clamp): the object and the argument it

@@ -138,6 +138,7 @@ def test_hil_run_without_a_fault_says_none(tmp_path):
     assert not [ln for ln in r.stdout.splitlines() if "fault" in ln and not ln.startswith("w2r-hil run:")]
 
 
+@pytest.mark.slow
 def test_plot_names_the_run_and_every_axis_has_its_unit(tmp_path):
     import datetime
     import re

@@ -171,6 +171,7 @@ def _in(cwd, *args):
     return subprocess.run([sys.executable, "-m", "w2r.codegen.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_another_spec_does_not_silently_replace_the_projects_generated_files(tmp_path):
     proj = _project(tmp_path)
     (proj / "mygait.yaml").write_text(open(SPEC, encoding="utf-8").read().replace("rate_hz: 100", "rate_hz: 50"))

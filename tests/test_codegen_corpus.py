@@ -36,6 +36,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import yaml
 
+import pytest
+
 from test_codegen_compile import PROBE
 from toolchains import have_tool, require_tool
 from w2r.codegen import cli, yamlsrc
@@ -499,6 +501,7 @@ def _run_variant(job):
     return vid, "accepted", [], _mask(files, os.path.basename(path)) + (files,)
 
 
+@pytest.mark.slow
 def test_corpus(tmp_path, default_spec_text):
     require_tool("g++")
     avr = have_tool("avr-g++") is not None
@@ -528,6 +531,7 @@ SAMPLE = ("guard:0:", "nest-flow:900", "alias-self", "laughs:10^7", "value:imu.t
           "counter-name:theta_G", "state-name:Bä", "states:255", "guard:26:", "bom")
 
 
+@pytest.mark.slow
 def test_corpus_sample_through_the_real_cli(tmp_path, default_spec_text):
     """The in-process runs above stand for the command: a sample, as a user runs it."""
     variants = corpus(default_spec_text)
@@ -571,6 +575,7 @@ def _spread(variants):
     return list(seen.values())
 
 
+@pytest.mark.slow
 def test_libyaml_path_builds_what_pyyaml_builds(default_spec_text, monkeypatch):
     """yamlsrc composes with libyaml where it can (20x faster) and with
     PyYAML's Python composer otherwise: on a spread of the corpus (unicode

@@ -212,6 +212,7 @@ def test_hil_run_long(tmp_path, built):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_hil_run_reading_the_recording(tmp_path, built):
     # A recording is a regular file (a pipe is refused: issue 13), so the
     # read is held up by size: ~60 MB of samples, Ctrl-C once it is under way.
@@ -249,6 +250,7 @@ def children(pid):
         return []
 
 
+@pytest.mark.slow
 def test_design_search(tmp_path):
     p = start("w2r-design", "search", "-n", "500000", "-o", tmp_path / "d.csv", "--plot", tmp_path / "p.png")
 
@@ -390,8 +392,8 @@ runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
     ("w2r-design", ["contour", "gait.yaml", "-o", "{tmp}/c.png"]),
     ("w2r-hil", ["run", "--imu", "hil/recordings/upright.csv", "--duration", "1", "--csv", "{tmp}/o.csv"]),
     # after a LocalCluster: distributed's and multiprocessing's atexit hooks run before this one
-    ("w2r-design", ["tune", "gait.yaml", "--trials", "2", "--scenario", "flat", "--duration", "5", "--workers", "2",
-                    "-o", "{tmp}/t.yaml"]),
+    pytest.param("w2r-design", ["tune", "gait.yaml", "--trials", "2", "--scenario", "flat", "--duration", "5",
+                                "--workers", "2", "-o", "{tmp}/t.yaml"], marks=pytest.mark.slow),
 ])
 def test_ctrl_c_in_the_teardown_after_the_outcome_changes_nothing(tmp_path, tool, args):
     # A Ctrl-C that lands once the command has finished (its files written,

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 
 def test_demo_leaves_csv_and_plot(tmp_path):
     out = tmp_path / "demo"
@@ -42,6 +43,7 @@ def test_demo_leaves_csv_and_plot(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]    # no staging folder left
 
 
+@pytest.mark.slow
 def test_demo_ctrl_c_is_one_line_and_leaves_the_output_as_it_was(tmp_path):
     out = tmp_path / "demo"
     out.mkdir()
@@ -69,6 +71,7 @@ def test_demo_ctrl_c_is_one_line_and_leaves_the_output_as_it_was(tmp_path):
     assert sorted(q.name for q in tmp_path.iterdir()) == ["demo"]
 
 
+@pytest.mark.slow
 def test_demo_of_another_spec_leaves_the_robots_tables_alone(tmp_path):
     """`--gait examples/walking.yaml`: firmware/src/generated holds gait.yaml's
     tables (tracked); the demo says it does not replace them and runs on."""

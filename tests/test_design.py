@@ -257,6 +257,7 @@ def test_cli_suggest_writes_snippet(tmp_path, capsys):
         assert check.guard_set(st["transitions"][0]["when"])
 
 
+@pytest.mark.slow
 def test_cli_contour_and_search(tmp_path):
     png = tmp_path / "c.png"
     assert main(["contour", SPEC, "-o", str(png)]) == 0

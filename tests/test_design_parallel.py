@@ -3,6 +3,7 @@ their figures must not depend on how many there are."""
 
 import os
 
+import pytest
 
 from toolchains import skip_unless
 from w2r.codegen.design import algorithm1, search
@@ -18,6 +19,7 @@ def test_evaluation_is_the_same_on_any_number_of_workers_and_chunks():
     assert len(one["J1_mm_rad"]) == 260
 
 
+@pytest.mark.slow
 def test_search_table_is_byte_identical_on_one_and_two_workers():
     # what `w2r-design search` writes (search.run, then csv_text): its
     # workers evaluate chunks while Algorithm 1 is still drawing, so the
@@ -34,6 +36,7 @@ def test_search_table_is_byte_identical_on_one_and_two_workers():
     assert search.evaluate(ref, workers=1)["J2_rad"].tobytes() == two["J2_rad"].tobytes()
 
 
+@pytest.mark.slow
 def test_cli_search_writes_the_same_file_on_one_core_and_on_two(tmp_path):
     # the command as a user runs it: pinned to one core it evaluates in its
     # own process, on two it starts workers; the file must not tell which

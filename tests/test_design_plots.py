@@ -33,6 +33,7 @@ def test_contour_uses_a_diverging_map():
     assert lo[2] > lo[0] and hi[0] > hi[2]   # blue below, red above
 
 
+@pytest.mark.slow
 def test_pareto_in_mm_rad_and_legend_covers_no_point(tmp_path):
     legs, table = search.run(300, 1)
     front = search.pareto_front(table["J1_mm_rad"], table["J2_rad"])
@@ -52,6 +53,7 @@ def test_pareto_in_mm_rad_and_legend_covers_no_point(tmp_path):
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_search_cli_prints_mm_rad(tmp_path):
     r = subprocess.run([sys.executable, "-m", "w2r.codegen.design.cli", "search", "-n", "100", "-o",
                         str(tmp_path / "d.csv"), "--plot", str(tmp_path / "p.png")], capture_output=True, text=True,
@@ -69,6 +71,7 @@ def _analysis():
     return analyse(spec.geometry, spec.front_range, spec.rear_range)
 
 
+@pytest.mark.slow
 def test_contour_state_labels_lie_whole_inside_their_panels(tmp_path):
     """The suggested states' labels at the ends of a leg's travel (S2, S3
     at 45 deg, S1 and S2 at -10 deg in the paper's robot) used to sit on

@@ -32,6 +32,7 @@ def test_each_example_generates(name, tmp_path):
                                           "w2r_tables.cpp"]
 
 
+@pytest.mark.slow
 def test_walking_robot_walks_and_holds_on_a_roll_request(tmp_path):
     out = tmp_path / "walk.csv"
     r = hil_run("--physics", "--gait", os.path.join(EX, "walking.yaml"), "--mode", "walk", "--mode", "roll@5",
@@ -44,6 +45,7 @@ def test_walking_robot_walks_and_holds_on_a_roll_request(tmp_path):
     assert data[-1]["state"] == "HOLD" and "no recoveries counter" in r.stdout
 
 
+@pytest.mark.slow
 def test_heavy_robot_rolls_with_its_own_gait(tmp_path):
     out = tmp_path / "heavy.csv"
     r = hil_run("--physics", "--gait", os.path.join(EX, "heavy.yaml"), "--mode", "roll", "--duration", "6",
@@ -54,6 +56,7 @@ def test_heavy_robot_rolls_with_its_own_gait(tmp_path):
     assert "# robot: walk2roll-heavy\n" in out.read_text()       # the log says which robot
 
 
+@pytest.mark.slow
 def test_the_state_over_the_back_rolls_on_a_member_robust_roll_loses(tmp_path):
     """robust-roll-back.yaml's S4 (the rear leg past nominal over the back):
     seed 1's member 9 stops on its back with robust-roll.yaml's S1 and needs

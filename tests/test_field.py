@@ -123,6 +123,7 @@ def _identify(link):
     return next(ln for ln in r.stdout.splitlines() if ln.startswith("identify ")).split(" wifi=")[0]
 
 
+@pytest.mark.slow
 def test_save_survives_a_power_cycle_and_reset_params_goes_back_to_the_spec(hil_serve, tmp_path):
     eeprom = tmp_path / "eeprom.bin"
     dev, link = _serve(hil_serve, tmp_path, "--eeprom", eeprom)
@@ -165,6 +166,7 @@ def test_eeprom_image_of_the_wrong_size_is_refused(tmp_path):
                         f"this command wrote)\n")
 
 
+@pytest.mark.slow
 def test_jog_moves_a_leg_inside_its_range_and_the_firmware_refuses_outside(hil_serve, tmp_path):
     _, link = _serve(hil_serve, tmp_path)
     r = run("jog", link, "front", "-10", "--spec", SPEC)
@@ -211,6 +213,7 @@ def bringup(link, hand, opens):
     return p.returncode, "".join(out), p.stderr.read()
 
 
+@pytest.mark.slow
 def test_bringup_names_three_wiring_faults_and_their_fixes(hil_serve, tmp_path):
     _, link = _serve(hil_serve, tmp_path, "--bod", "4.3v", "--wiring",
                      "front-motor-reversed,rear-encoder-swapped,imu-rotated-180")
@@ -229,6 +232,7 @@ def test_bringup_names_three_wiring_faults_and_their_fixes(hil_serve, tmp_path):
     assert "skipped: homing with the legs miswired would drive them into their stops" in out
 
 
+@pytest.mark.slow
 def test_bringup_names_swapped_legs_a_dead_encoder_a_fighting_pair_and_an_upside_down_board(hil_serve, tmp_path):
     _, link = _serve(hil_serve, tmp_path, "--bod", "4.3v", "--wiring", "legs-swapped")
     rc, out, err = bringup(link, tmp_path / "hand.txt", {"front": True, "rear": True})
@@ -258,6 +262,7 @@ def test_bringup_names_swapped_legs_a_dead_encoder_a_fighting_pair_and_an_upside
         "driver's standby pin 6 is not wired\n")
 
 
+@pytest.mark.slow
 def test_bringup_passes_a_correct_robot_with_nothing_to_fix(hil_serve, tmp_path):
     _, link = _serve(hil_serve, tmp_path, "--bod", "4.3v")
     rc, out, err = bringup(link, tmp_path / "hand.txt", {"front": True, "rear": True})
@@ -270,6 +275,7 @@ def test_bringup_passes_a_correct_robot_with_nothing_to_fix(hil_serve, tmp_path)
     assert out.splitlines()[-1].startswith("bring-up: ") and out.endswith(" checks passed, nothing to fix\n")
 
 
+@pytest.mark.slow
 def test_jog_and_save_go_through_a_running_monitor_and_its_command_line(hil_serve, tmp_path):
     _, link = _serve(hil_serve, tmp_path, "--eeprom", tmp_path / "e.bin")
     term = Terminal(["monitor", link, "--spec", SPEC, "--duration", "300"])

@@ -52,6 +52,7 @@ def test_same_log_same_gif(rolled, tmp_path):
     assert Image.open(tmp_path / "a.gif").n_frames == len(a) and "played at 5x" in a.text
 
 
+@pytest.mark.slow
 def test_strip_spans_one_revolution_unless_told(rolled, tmp_path):
     d, _ = rolled
     data = rows(d / "roll.csv")
@@ -97,6 +98,7 @@ def test_one_distance_and_one_cot_to_quote(rolled):
     assert "not comparable" in a.stdout.split("CoT power")[1].splitlines()[0]
 
 
+@pytest.mark.slow
 def test_mp4_through_ffmpeg_reads_back_frame_by_frame(tmp_path):
     """`--film roll.mp4` where ffmpeg is installed (.ci/run installs it): the
     frames ffmpeg decodes are the GIF's pictures, as many, at the same rate."""

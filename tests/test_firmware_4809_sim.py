@@ -41,6 +41,7 @@ def config(name: str) -> int:
     return int(re.search(rf"\b{name} = (\w+?)U?L?;", text).group(1), 0)
 
 
+@pytest.mark.slow
 def test_it_boots_and_identifies_itself_over_usart3(run):
     from w2r.codegen import load_spec
     ident = [run["dec"].values(f) for f in run["identify"]]

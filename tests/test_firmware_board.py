@@ -59,6 +59,7 @@ class Run:
 # ------------------------------------------------------------ SPI settings
 
 
+@pytest.mark.slow
 def test_shim_keeps_the_megaavr_spisettings_trap():
     # A sketch that configures the bus through SPI.beginTransaction(SPISettings)
     # gets SPI0 filled with stack bytes (core issue 106): the IMU reads absent.
@@ -288,6 +289,7 @@ def test_encoders_use_port_interrupts_not_attach_interrupt(tmp_path):
     assert last["enc_errors"] == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("decoding", [2, 1])
 def test_coarser_decoding_counts_true_angles_with_fewer_interrupts(tmp_path, decoding):
     model, emu, r, last = _walk_ports(tmp_path, decoding)

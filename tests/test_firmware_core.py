@@ -107,7 +107,9 @@ def build(module: str, variant: str) -> Path:
     return out
 
 
-@pytest.mark.parametrize("variant", sorted(VARIANTS))
+# The sanitizer variant compiles the core a second time: the slow tier's.
+@pytest.mark.parametrize("variant", [pytest.param(v, marks=pytest.mark.slow) if v == "asan" else v
+                                     for v in sorted(VARIANTS)])
 @pytest.mark.parametrize("module", MODULES)
 def test_core_module(module, variant):
     exe = build(module, variant)

@@ -7,6 +7,8 @@ import os
 import select
 import threading
 
+import pytest
+
 from test_host_helpers import ROOT, SPEC, run
 from w2r.hil.pytest_plugin import hil_serve  # noqa: F401  (fixture)
 
@@ -50,6 +52,7 @@ def _gets_during_a_flood(link, blocking):
     return answers, flooded[0]
 
 
+@pytest.mark.slow
 def test_get_answers_while_another_writer_floods_the_link(hil_serve, tmp_path):
     # 8 of them: before, about 1 in 4 failed (6 of 8 in one run)
     link = str(tmp_path / "tty")
@@ -57,6 +60,7 @@ def test_get_answers_while_another_writer_floods_the_link(hil_serve, tmp_path):
     _gets_during_a_flood(link, blocking=False)
 
 
+@pytest.mark.slow
 def test_get_answers_while_a_blocking_writer_floods_the_link(hil_serve, tmp_path):
     # the blocking writer starved `get` before the serve read its pty whenever it had bytes
     link = str(tmp_path / "tty")

@@ -44,6 +44,7 @@ def test_compile_errors_name_the_file(tmp_path):
         hilbuild._compile_all([bad], hilbuild.COMMON_FLAGS, tmp_path, 1, False)
 
 
+@pytest.mark.slow
 def test_a_changed_spec_is_a_new_build_with_its_own_tables(tmp_path):
     text = open(SPEC, encoding="utf-8").read()
     assert "  rate_hz: 100" in text

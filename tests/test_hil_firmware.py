@@ -272,6 +272,7 @@ signal = st.tuples(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seq=st.lists(signal, min_size=1, max_size=120), start=st.integers(0, 5000))
 def test_interpreter_and_native_engine_agree_on_random_signals(spec, engine_device, seq, start):
@@ -292,6 +293,7 @@ def test_interpreter_and_native_engine_agree_on_random_signals(spec, engine_devi
 # ------------------------------------------------------------ sanitizer
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flag, ctype, report", [
     ("sk_oob", "c_uint8", "AddressSanitizer: global-buffer-overflow"),
     ("sk_ub", "c_int32", "runtime error: signed integer overflow"),
@@ -318,6 +320,7 @@ def test_sanitizer_build_does_report_a_bug(tmp_path, flag, ctype, report):
     assert report in r.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", BUNDLED)
 def test_sanitizer_build_runs_bundled_recordings_clean(tmp_path, name):
     csv = tmp_path / "asan.csv"

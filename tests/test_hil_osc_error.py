@@ -71,6 +71,7 @@ def uart():
     return lib.hil_uart_receive
 
 
+@pytest.mark.slow
 def test_link_model_garbles_past_the_receivers_tolerance(uart):
     slow, fast = receiver_tolerance()
     assert round(slow * 100, 2) == 2.32 and round(fast * 100, 2) == 2.29

@@ -48,6 +48,7 @@ def _peak_rss_mib(*args):
     return int(r.stdout) / 1024.0
 
 
+@pytest.mark.slow
 def test_a_replay_takes_the_same_memory_however_long_its_recording(tmp_path, long_recording):
     # three times the recording, three times the replay: before, each
     # minute of 833 Hz samples held ~5.6 MB (the loader's copy and the
@@ -68,6 +69,7 @@ def test_a_replay_takes_the_same_memory_however_long_its_recording(tmp_path, lon
     assert long - short < 10.0, (short, long)
 
 
+@pytest.mark.slow
 def test_a_streamed_replay_is_the_replay_of_the_whole_recording(tmp_path, long_recording):
     assert recording.load(str(long_recording), stream=True).streamed
     assert not recording.load(str(long_recording)).streamed
@@ -79,6 +81,7 @@ def test_a_streamed_replay_is_the_replay_of_the_whole_recording(tmp_path, long_r
     assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_a_streamed_replay_runs_to_the_recordings_end(tmp_path, long_recording):
     whole = recording.load(str(long_recording))
     r = hil_run("--imu", long_recording, "--csv", tmp_path / "o.csv")
@@ -96,6 +99,7 @@ def test_a_defect_at_the_end_of_a_long_recording_is_said_before_the_run(tmp_path
     assert sorted(os.listdir(tmp_path)) == ["bad.csv"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("segment", ["1", "2"])
 def test_a_streamed_segment_of_a_long_monitor_log_is_that_segment(tmp_path, long_recording, segment):
     # a monitor log (seq and state columns) whose device restarted half-way:

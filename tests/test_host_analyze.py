@@ -176,6 +176,7 @@ def restarted_log(tmp_path_factory):
     return log
 
 
+@pytest.mark.slow
 def test_plot_places_segments_end_to_end_with_spec_colours(restarted_log, tmp_path):
     from w2r.host import logfile, plot
     log = logfile.load(str(restarted_log))
@@ -208,6 +209,7 @@ def test_plot_and_analyze_cli_on_a_restarted_log(restarted_log, tmp_path):
     assert a["faults"][0]["state"] in {"S1", "S2", "S3", "R1", "R2"}
 
 
+@pytest.mark.slow
 def test_cut_off_last_line_uses_every_complete_row(restarted_log, tmp_path):
     text = restarted_log.read_text()
     rows = sum(1 for x in text.splitlines() if not x.startswith("#")) - 1   # less the record and the header

@@ -29,6 +29,7 @@ def device(hil_serve, link):
     return dev
 
 
+@pytest.mark.slow
 def test_monitor_csv_raw_and_decode(device, link, tmp_path):
     csv_path, raw_path, out = tmp_path / "log.csv", tmp_path / "log.raw", tmp_path / "again.csv"
     r = run("monitor", link, "--spec", SPEC, "--plain", "--duration", 2, "--csv", csv_path, "--raw", raw_path)
@@ -68,6 +69,7 @@ def test_missing_port(tmp_path):
     assert not csv_path.exists()
 
 
+@pytest.mark.slow
 def test_busy_port(device, link):
     import serial
     holder = serial.Serial(link, 115200, exclusive=True)

@@ -8,6 +8,7 @@ import os
 import re
 import signal
 
+import pytest
 
 from test_host_helpers import ROOT, SPEC, csv_rows, read_csv, run, start, summary, wait_for
 from w2r.codegen import load_spec
@@ -40,6 +41,7 @@ def monitor(link, tmp_path, seconds, *extra, name="log"):
     return rows_of(csv_path), r
 
 
+@pytest.mark.slow
 def test_monitor_roll_rate_columns_states(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     hil_serve(os.path.join(REC, "roll.csv"), speed=SPEED, loop=True, link=link)
@@ -121,6 +123,7 @@ def test_kill_and_restart_reconnects(hil_serve, tmp_path):
     assert again.read_bytes() == csv_path.read_bytes()
 
 
+@pytest.mark.slow
 def test_device_from_another_spec_is_refused(hil_serve, tmp_path):
     other = tmp_path / "other.yaml"
     text = open(SPEC, encoding="utf-8").read()
@@ -213,6 +216,7 @@ def test_a_flood_on_the_link_blocks_the_writer_and_the_device_keeps_answering(hi
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.slow
 def test_get_without_a_name_lists_every_parameter_with_its_value(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     hil_serve(os.path.join(REC, "upright.csv"), speed=SPEED, loop=True, link=link)

@@ -8,6 +8,8 @@ import re
 import subprocess
 import sys
 
+import pytest
+
 from codegen_runs import codegen as run_codegen
 from test_host_helpers import ROOT, SPEC, read_csv
 from w2r.codegen import load_spec
@@ -39,6 +41,7 @@ def test_codegen_stores_the_layout_by_hash(tmp_path):
     assert (cache2 / "w2r" / "layouts" / f"{HASH:08x}.json").exists()
 
 
+@pytest.mark.slow
 def test_host_decodes_from_another_folder_by_the_device_hash(hil_serve, tmp_path):
     cache, elsewhere = tmp_path / "cache", tmp_path / "elsewhere"
     elsewhere.mkdir()
@@ -66,6 +69,7 @@ def test_host_decodes_from_another_folder_by_the_device_hash(hil_serve, tmp_path
     assert r.returncode == 0 and "acknowledged" in r.stdout
 
 
+@pytest.mark.slow
 def test_the_device_hash_wins_over_a_spec_that_does_not_match(hil_serve, tmp_path):
     # Issue 22: `serve --gait mygait.yaml` from the project folder: the
     # layout is the one whose hash the device announces. A --spec or a

@@ -87,6 +87,7 @@ def test_csv_and_mcap_say_where_they_came_from_and_convert_both_ways(twin, tmp_p
     assert j1 == j2 and j1["log_record"]["robot"] == "walk2roll-prototype"
 
 
+@pytest.mark.slow
 def test_plot_takes_names_from_the_log_and_says_when_a_log_has_none(twin, tmp_path):
     d, _ = twin
     elsewhere = tmp_path / "elsewhere"
@@ -110,6 +111,7 @@ def test_the_hil_replays_a_log_with_its_record(twin, tmp_path):
     assert rec.t[0] == pytest.approx(0.03, abs=0.02) and any("spec_hash" in c for c in rec.comments)
 
 
+@pytest.mark.slow
 def test_monitor_udp_out_sends_every_frame_and_mcap_survives_sigkill(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     hil_serve(os.path.join(REC, "roll.csv"), speed=SPEED, loop=True, link=link)

@@ -14,6 +14,8 @@ import signal
 import stat
 import time
 
+import pytest
+
 from test_host_helpers import ROOT, SPEC, Terminal, csv_rows, read_csv, run, start, wait_for
 from w2r.hil.pytest_plugin import hil_serve  # noqa: F401  (fixture)
 from w2r.host.cmdline import complete
@@ -44,6 +46,7 @@ def stop(mon):
             mon.kill()
 
 
+@pytest.mark.slow
 def test_send_get_set_go_through_the_running_monitor(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     hil_serve(UPRIGHT, speed=SPEED, loop=True, link=link)
@@ -76,6 +79,7 @@ def test_send_get_set_go_through_the_running_monitor(hil_serve, tmp_path):
     assert not os.path.exists(sock), "the monitor leaves no socket behind"
 
 
+@pytest.mark.slow
 def test_a_second_monitor_joins_as_a_viewer_and_takes_over(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     hil_serve(UPRIGHT, speed=SPEED, loop=True, link=link)
@@ -130,6 +134,7 @@ def test_tab_completion_of_commands_and_parameter_names():
     assert line == "" and "set" in cands and "clear-fault" in cands
 
 
+@pytest.mark.slow
 def test_the_live_views_command_line(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     hil_serve(UPRIGHT, speed=SPEED, loop=True, link=link)
@@ -176,6 +181,7 @@ def test_roll_sent_while_the_legs_home_is_not_a_rejected_command(hil_serve, tmp_
     assert {row[header.index("req_mode")] for row in rows} == {"roll"}
 
 
+@pytest.mark.slow
 def test_requests_refused_while_homing_are_reported_once_not_counted(hil_serve, tmp_path):
     # The firmware counts a roll refused while the legs home as a rejected
     # command; the view leaves those out of "commands rejected" and says

@@ -264,6 +264,7 @@ def test_frames_are_at_regular_instants():
     assert frame_rows(t, 1) == [0]
 
 
+@pytest.mark.slow
 def test_film_from_a_csv_and_from_rows(roll_csv, tmp_path):
     out = tmp_path / "film.png"
     times = render_film(str(roll_csv), MODEL, out, n=6)
@@ -281,6 +282,7 @@ def test_film_from_a_csv_and_from_rows(roll_csv, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["film.png", "film_rows.png"]
 
 
+@pytest.mark.slow
 def test_film_errors_are_one_sentence_and_leave_nothing(tmp_path):
     log = write_csv(tmp_path / "robot.csv", roll_rows()[:20], drop=GROUND_TRUTH)
     out = tmp_path / "film.png"
@@ -294,6 +296,7 @@ def test_film_errors_are_one_sentence_and_leave_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == [log]
 
 
+@pytest.mark.slow
 def test_film_standalone_command(roll_csv, tmp_path):
     import subprocess
     import sys

@@ -62,6 +62,7 @@ def chart_rows(lines):
     return [ln for ln in lines if any(ord(ch) in BRAILLE for ch in ln)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("columns,rows", [(120, 40), (80, 24)])
 def test_spare_rows_hold_a_strip_chart_of_theta_G_and_the_legs(hil_serve, tmp_path, columns, rows):
     """A tall terminal's spare rows show theta_G and both legs over the last
@@ -104,6 +105,7 @@ def test_log_line_only_with_csv(hil_serve, tmp_path):
     assert len(log) == 1 and "rows to" in log[0] and "log.csv" in log[0]
 
 
+@pytest.mark.slow
 def test_time_in_state_saturates_visibly(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     # Stop mode from power-up at 60x: past 65.5 s of device time quickly.
@@ -118,6 +120,7 @@ def test_time_in_state_saturates_visibly(hil_serve, tmp_path):
     assert "STOP" in mode and "for >65.5 s" in mode, mode
 
 
+@pytest.mark.slow
 def test_link_lost_shows_in_the_view_and_the_dump_goes_to_stderr(hil_serve, tmp_path):
     link = str(tmp_path / "tty")
     dev = hil_serve(os.path.join(REC, "roll.csv"), loop=True, link=link)
@@ -139,6 +142,7 @@ def test_link_lost_shows_in_the_view_and_the_dump_goes_to_stderr(hil_serve, tmp_
     assert "link stats:" not in out        # not printed over the live view
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("columns", [80, 132])
 def test_title_says_bod_and_a_dead_imu_line(hil_serve, tmp_path, columns):
     """What the board runs with, from its identify frames: brown-out

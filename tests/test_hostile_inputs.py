@@ -197,6 +197,7 @@ def test_decode_an_up_record_after_the_identify_is_said_and_fails(tmp_path):
     assert len(_data_lines(tmp_path / "out.csv")) == 1 + keep
 
 
+@pytest.mark.slow
 def test_plot_draws_a_long_log_decimated_with_the_same_extent_marks_and_limits(tmp_path, monitor_log,
                                                                                monkeypatch):
     from w2r.host import logfile, plot

@@ -124,6 +124,7 @@ def test_same_outcome_as_the_process(files, case):
     assert _figures_open() == []
 
 
+@pytest.mark.slow
 def test_plots_in_one_process_leave_no_state_behind(files):
     """One pytest worker draws many plots: each must come out as from a
     fresh process (no figure left open, matplotlib's settings untouched),

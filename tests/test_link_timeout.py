@@ -41,6 +41,7 @@ def first(data, pred):
     return next((r for r in data if pred(r)), None)
 
 
+@pytest.mark.slow
 def test_lost_link_stops_the_robot_within_the_timeout(watchdog_spec, tmp_path):
     out = tmp_path / "lost.csv"
     r = hil_run("--imu", UPRIGHT, "--gait", watchdog_spec / "gait.yaml", "--mode", "walk",
@@ -61,6 +62,7 @@ def test_lost_link_stops_the_robot_within_the_timeout(watchdog_spec, tmp_path):
     assert all(float(x["front_duty"]) == 0 and float(x["rear_duty"]) == 0 for x in after)
 
 
+@pytest.mark.slow
 def test_heartbeats_keep_a_watched_robot_going(watchdog_spec, tmp_path):
     out = tmp_path / "alive.csv"
     r = hil_run("--imu", UPRIGHT, "--gait", watchdog_spec / "gait.yaml", "--mode", "walk",
@@ -71,6 +73,7 @@ def test_heartbeats_keep_a_watched_robot_going(watchdog_spec, tmp_path):
     assert int(data[-1]["steps"]) >= 4
 
 
+@pytest.mark.slow
 def test_a_robot_that_never_heard_a_host_runs_on(watchdog_spec, tmp_path):
     # The watchdog arms at the first host frame: a link cut from power-up
     # (nobody there) leaves an untethered robot walking.
@@ -103,6 +106,7 @@ def test_link_lost_is_a_known_fault_name():
     assert "link-lost@SECONDS" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_monitor_heartbeats_then_lost_link_on_the_emulated_device(watchdog_spec, tmp_path, hil_serve):
     # The robot starts walking on its own (modes.initial walk); the monitor's
     # first frame arms the watchdog and its heartbeats (a quarter of the

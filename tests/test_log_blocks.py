@@ -48,6 +48,7 @@ def _same(a, b):
         assert list(a.cols[name]) == list(b.cols[name]), name
 
 
+@pytest.mark.slow
 def test_the_fast_path_reads_the_log_csv_reader_reads(tmp_path, long_rows):
     from w2r.host import logfile
     header, rows = long_rows

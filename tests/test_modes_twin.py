@@ -31,6 +31,7 @@ def untethered(tmp_path_factory):
     return rows(out), r.stdout
 
 
+@pytest.mark.slow
 def test_untethered_example_walks_three_cycles_then_rolls(untethered):
     data, stdout = untethered
     # No --mode: every request came from the firmware's own program.
@@ -53,6 +54,7 @@ def test_untethered_example_walks_three_cycles_then_rolls(untethered):
     assert "3 walk cycles" in stdout
 
 
+@pytest.mark.slow
 def test_host_request_ends_the_program(tmp_path):
     # The host asks for walk (the mode the program is in): from then on the
     # host decides, so the robot walks past the fourth step and never rolls.

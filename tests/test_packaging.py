@@ -5,9 +5,12 @@ import subprocess
 import sys
 import zipfile
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+@pytest.mark.slow
 def test_wheel_builds_without_warnings_and_ships_the_data(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", ROOT, "--no-deps", "-w", str(tmp_path)],
                        capture_output=True, text=True, timeout=600)

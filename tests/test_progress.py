@@ -99,6 +99,7 @@ def interrupt(term):
     return after_last_escape(term.screen).strip().splitlines(), stdout
 
 
+@pytest.mark.slow
 def test_first_build_and_a_long_hil_run_show_progress_on_a_terminal_only(tmp_path):
     # An empty build cache: this run builds the firmware natively first.
     env = dict(os.environ, W2R_HIL_CACHE=str(tmp_path / "cache"))
@@ -142,6 +143,7 @@ def test_ctrl_c_during_the_build_progress_leaves_no_half_built_library(tmp_path)
     assert not list(cache.glob("*/libw2r_hil.so")) and not list(cache.glob(".tmp-*"))
 
 
+@pytest.mark.slow
 def test_design_search_shows_progress_on_a_terminal_only(tmp_path):
     argv = ["w2r.codegen.design.cli", "search", "-n", "1500", "--seed", "3"]
     term = OnTerminal(argv + ["-o", str(tmp_path / "tty.csv")])
@@ -194,6 +196,7 @@ def test_progress_helper_draws_only_on_a_terminal(tty):
     assert ("\x1b" in got) is tty
 
 
+@pytest.mark.slow
 def test_plot_shows_a_spinner_on_a_terminal_only(tmp_path):
     log = tmp_path / "run.csv"
     r = piped(["w2r.hil.cli", "run", "--imu", os.path.join(REC, "roll.csv"), "--csv", str(log), "--quiet"])

@@ -36,6 +36,7 @@ def sim(tmp_path_factory):
     return r, d, rows, designs
 
 
+@pytest.mark.slow
 def test_the_best_design_and_the_references_are_simulated(sim):
     r, d, rows, designs = sim
     # K = 1: the lower-bound front's first design, the one of least J2
@@ -66,6 +67,7 @@ def _keypoints(row):
     return pts
 
 
+@pytest.mark.slow
 def test_the_design_spec_holds_the_design_and_the_suggested_states(sim, tmp_path):
     r, d, rows, designs = sim
     best = int(rows[2]["design_id"])
@@ -102,6 +104,7 @@ def _state_text(path, name):
     return text[i:text.index("transitions:", i)]
 
 
+@pytest.mark.slow
 def test_the_table_figures_are_what_the_twin_gives_for_the_written_spec(sim, tmp_path):
     r, d, rows, _ = sim
     row = rows[2]

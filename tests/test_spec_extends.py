@@ -175,6 +175,7 @@ def first_duty(csv_path):
         return next(csv.DictReader(x for x in fh if not x.startswith("#")))["front_duty"]
 
 
+@pytest.mark.slow
 def test_the_hil_rebuilds_an_overlay_when_its_base_changes(tmp_path, default_spec_text):
     # The HIL caches the validated model and the firmware build by content;
     # the first row shows the homing duty the firmware was built with.

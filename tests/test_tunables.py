@@ -234,6 +234,7 @@ def test_out_of_range_is_refused_and_nothing_written(tmp_path, tspec):
 # ------------------------------------------------------------ over the pty, as a user
 
 
+@pytest.mark.slow
 def test_w2r_host_set_of_a_guard_constant_changes_the_threshold(hil_serve, tmp_path, tspec):
     import re
 

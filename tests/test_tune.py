@@ -43,6 +43,7 @@ def local_run(tmp_path_factory):
     return r, d
 
 
+@pytest.mark.slow
 def test_same_seed_one_worker_same_trials_and_same_tuned_spec(local_run, tmp_path):
     r1, d1 = local_run
     r2 = tune(SPEC, *SMALL, "--workers", "1", "-o", tmp_path / "tuned.yaml")
@@ -52,6 +53,7 @@ def test_same_seed_one_worker_same_trials_and_same_tuned_spec(local_run, tmp_pat
     assert (d1 / "tuned.yaml").read_bytes() == (tmp_path / "tuned.yaml").read_bytes()
 
 
+@pytest.mark.slow
 def test_tuned_spec_keeps_the_layout_and_states_each_change(local_run, tmp_path):
     r, d = local_run
     before = open(SPEC, encoding="utf-8").read().split("\n")
@@ -77,6 +79,7 @@ def test_tuned_spec_keeps_the_layout_and_states_each_change(local_run, tmp_path)
     assert "best trials" in r.stdout
 
 
+@pytest.mark.slow
 def test_tuned_spec_runs_in_the_twin_with_the_reported_figures(local_run, tmp_path):
     r, d = local_run
     m = re.search(r"^best: trial \d+: .*flat: ([0-9.]+) m/s, CoT ([0-9.]+) \(eq\. 4-5\), ([0-9.]+) revolutions, "
@@ -161,6 +164,7 @@ def test_a_spec_error_is_reported_at_its_line(tmp_path, default_spec_text):
     assert not (tmp_path / "tuned.yaml").exists()
 
 
+@pytest.mark.slow
 def test_dask_cluster_via_scheduler_survives_a_killed_worker(tmp_path):
     from distributed import Client, LocalCluster
     args = ["--trials", "6", "--seed", "3", "--scenario", "flat", "--duration", "8"]
@@ -199,6 +203,7 @@ def test_dask_cluster_via_scheduler_survives_a_killed_worker(tmp_path):
     assert (tmp_path / "tuned.yaml").read_bytes() == (tmp_path / "ref.yaml").read_bytes()
 
 
+@pytest.mark.slow
 def test_tuned_spec_firmware_agrees_with_the_reference_interpreter(local_run):
     from w2r.codegen.interp import Engine, Inputs
     from w2r.hil import tune as tune_mod
@@ -223,6 +228,7 @@ def test_tuned_spec_firmware_agrees_with_the_reference_interpreter(local_run):
     assert {"S1", "S2", "S3"} <= {states[s["state_after"]] for s in trace}
 
 
+@pytest.mark.slow
 def test_each_trial_line_carries_the_best_score_so_far(local_run):
     r, _ = local_run
     best = None
@@ -241,6 +247,7 @@ def test_each_trial_line_carries_the_best_score_so_far(local_run):
     assert re.search(r"^best: trial %d: worst %.3f," % (best[1], best[0]), r.stdout, re.M)
 
 
+@pytest.mark.slow
 def test_a_short_tune_improves_on_the_specs_own_values(local_run):
     # 8 trials: trial 0 is gait.yaml's values, the baseline; the tuned gait
     # the tune writes must beat it on the objective (CoT, lower is better)
@@ -279,6 +286,7 @@ def _on_terminal(args, cols, rows=40):
     return text
 
 
+@pytest.mark.slow
 def test_a_terminal_gets_a_progress_bar_with_the_best_score(tmp_path):
     text = _on_terminal([SPEC, "--trials", "2", "--seed", "1", "--scenario", "flat", "--duration", "4",
                          "--workers", "1", "-o", tmp_path / "t.yaml"], 160)
@@ -306,6 +314,7 @@ def _failure_lines(text):
     return re.findall(r"^  (flat: [a-z ]+): (\d+) trials? \(([\d, ]+)\)$", text, re.M)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cols", [80, 100])
 def test_the_results_table_fits_the_terminal_and_says_why_trials_failed(tmp_path, cols, local_run):
     text = _on_terminal([SPEC, *SMALL, "--workers", "1", "-o", tmp_path / "tuned.yaml"], cols)
@@ -328,6 +337,7 @@ def test_the_results_table_fits_the_terminal_and_says_why_trials_failed(tmp_path
             assert re.search(rf"^trial {t} \(.*failed: .*{scenario}: [^;]*{why}", piped.stdout, re.M), (kind, t)
 
 
+@pytest.mark.slow
 def test_the_results_table_pipes_whole(local_run):
     r, _ = local_run
     _whole(r.stdout)
@@ -336,6 +346,7 @@ def test_the_results_table_pipes_whole(local_run):
     assert _failure_lines(r.stdout)
 
 
+@pytest.mark.slow
 def test_the_wide_table_has_every_tunable_as_a_column_whole(tmp_path):
     r = tune(SPEC, *SMALL, "--workers", "1", "--wide", "-o", tmp_path / "tuned.yaml")
     assert r.returncode == 0, r.stderr
@@ -394,6 +405,7 @@ def _interrupt_when(cmd, marker, tmp_path):
     return p.returncode, err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("verb", ["tune", "search --simulate-top"])
 def test_ctrl_c_with_a_local_cluster_is_one_line_and_nothing_written(tmp_path, verb):
     out = tmp_path / "out"

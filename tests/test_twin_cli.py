@@ -218,6 +218,7 @@ def test_world_options_need_physics(tmp_path):
     assert r.returncode == 2 and r.stderr.strip() == "w2r-hil: --friction needs --physics"
 
 
+@pytest.mark.slow
 def test_serve_physics_driven_by_w2r_host_send(hil_serve, tmp_path):
     from w2r.host.cli import main as host_main
     link = tmp_path / "ttyTWIN"

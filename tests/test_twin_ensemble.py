@@ -94,6 +94,7 @@ def roll_ensemble(tmp_path_factory):
     return d, out
 
 
+@pytest.mark.slow
 def test_an_ensemble_is_deterministic_for_its_seed(roll_ensemble):
     d, (a, b) = roll_ensemble
     # b asked for --attribute too: its report is a's, then that section.
@@ -103,6 +104,7 @@ def test_an_ensemble_is_deterministic_for_its_seed(roll_ensemble):
     assert "ensemble of 3 twin runs" in a.stdout and "success: " in a.stdout
 
 
+@pytest.mark.slow
 def test_the_bands_lie_within_the_members_and_the_draws_within_their_intervals(roll_ensemble):
     d, (a, _) = roll_ensemble
     members = list(csv.DictReader(open(d / "m0.csv", encoding="utf-8")))
@@ -179,6 +181,7 @@ def test_a_robust_tune_scores_its_trials_on_one_fixed_ensemble(tmp_path):
     assert verdicts[0] == verdicts[1] and len(verdicts[0]) == 2
 
 
+@pytest.mark.slow
 def test_a_robust_tune_compares_the_spec_s_score_with_the_tuned_one(tmp_path):
     """The closing line sets the spec's own score (trial 0: the same quantile
     over the same members) against the best trial's; it once set the spec's
@@ -200,6 +203,7 @@ def test_a_robust_tune_compares_the_spec_s_score_with_the_tuned_one(tmp_path):
     assert "best trials (cot, quantile 1 over the members)" in r.stdout
 
 
+@pytest.mark.slow
 def test_a_robust_tune_on_the_cot_from_power_scores_the_members_power_figure(tmp_path):
     """--objective cot_power: trial 0 (the spec) scores the worst member's
     CoT from modelled power, the figure `w2r-hil run --ensemble` gives the
@@ -250,6 +254,7 @@ def test_a_failed_robust_trial_tells_the_sampler_how_many_members_failed():
         assert told == sorted(told, reverse=objective == "speed")
 
 
+@pytest.mark.slow
 def test_an_ensemble_leaves_nothing_in_the_temporary_folder(tmp_path):
     # A real process with worker processes (which exit without atexit): the
     # workers' copy of the spec is in the build cache, one per spec.
@@ -266,6 +271,7 @@ def test_an_ensemble_leaves_nothing_in_the_temporary_folder(tmp_path):
     assert sorted(os.listdir(scratch)) == []
 
 
+@pytest.mark.slow
 def test_attribute_on_too_few_members_says_how_many_it_needs(roll_ensemble):
     _, (a, b) = roll_ensemble
     extra = b.stdout[len(a.stdout):]
@@ -306,6 +312,7 @@ def test_attribute_recovers_a_known_dependence_and_the_figure_at_the_spec_s_valu
     assert "time per revolution / walk cycle (s): too few members have it" in t
 
 
+@pytest.mark.slow
 def test_an_ensemble_of_a_spec_that_extends_another_runs(tmp_path):
     # The workers get the base too (it failed with a traceback: extends:
     # ../gait.yaml did not resolve beside the workers' copy).

@@ -80,6 +80,7 @@ def fitted(tmp_path_factory):
     return {"tmp": tmp, "user": user, "robot": robot, "log": log, "out": out, "report": r.stdout}
 
 
+@pytest.mark.slow
 def test_fit_reads_a_monitor_log_with_a_restart_gaps_and_noise(fitted):
     rep = fitted["report"]
     assert "segment 2 of 2" in rep                      # the longer one, after the restart
@@ -88,6 +89,7 @@ def test_fit_reads_a_monitor_log_with_a_restart_gaps_and_noise(fitted):
     assert "waits for the twin's homing" in rep        # roll was taken as homing ended
 
 
+@pytest.mark.slow
 def test_fit_brings_the_twin_to_the_log_and_writes_a_spec_that_says_where_from(fitted):
     rep = fitted["report"]
     spec_r = float(re.search(r"spec's values ([\d.]+) deg", rep).group(1))
@@ -125,6 +127,7 @@ def test_fit_brings_the_twin_to_the_log_and_writes_a_spec_that_says_where_from(f
     assert model.plant["stall_torque_nm"] == 0.28 and g.z_G == 2
 
 
+@pytest.mark.slow
 def test_the_fitted_twin_predicts_a_held_out_run(fitted):
     """Another noise seed, 10 s (the fit saw 3 s): the fitted twin over its
     stated uncertainty (the best values and the four corners of the two

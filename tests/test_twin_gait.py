@@ -140,6 +140,7 @@ def test_heavier_body_rolls_and_walks_slower(tmp_path_factory, default_text):
         assert speed(more) < factor * speed(base), mode
 
 
+@pytest.mark.slow
 def test_smaller_leg_range_shortens_the_walking_step(tmp_path_factory, default_text):
     narrow = default_text.replace("range_deg: [-10, 45]", "range_deg: [-10, 35]")
     narrow = narrow.replace("front: 45", "front: 35").replace("rear: 45", "rear: 35")

@@ -8,6 +8,8 @@ import socket
 import subprocess
 import time
 
+import pytest
+
 from test_host_helpers import ROOT, SPEC, Background, read_csv, run, summary
 from w2r.host import wifi
 from w2r.host.framing import Encoder
@@ -68,6 +70,7 @@ def _rtt(line):
     return med, top, n
 
 
+@pytest.mark.slow
 def test_the_owner_s_monitor_measures_the_round_trip_of_its_commands(hil_serve, tmp_path):
     """With the key, every heartbeat (one a second: the spec has no link
     timeout) and the identify_req are commands the robot acks: the link line
@@ -89,6 +92,7 @@ def _rows(path):
     return [tuple(r) for r in rows], header
 
 
+@pytest.mark.slow
 def test_monitor_over_udp_logs_the_rows_the_serial_log_has(hil_serve, tmp_path):
     link, url = _serve_wifi(hil_serve, tmp_path)
     serial = Background(["monitor", link, "--spec", SPEC, "--plain", "--csv", str(tmp_path / "serial.csv"),
@@ -199,6 +203,7 @@ def _free_udp_port():
     return port
 
 
+@pytest.mark.slow
 def test_ports_lists_the_robot_announcing_itself(hil_serve, tmp_path):
     """The robot broadcasts its identify once a second (the HIL delivers the
     broadcast to 127.0.0.1 at --wifi-announce); `w2r-host ports --listen`
@@ -297,6 +302,7 @@ def _wifi_frames(link, seconds="2.5"):
     return [x.split(" state=")[1].split()[0] for x in r.stdout.splitlines() if x.startswith("wifi ")]
 
 
+@pytest.mark.slow
 def test_network_and_key_stored_over_usb_survive_a_power_cycle(hil_serve, tmp_path, monkeypatch):
     """`w2r-host wifi PORT --ssid` / `--key` / `--forget`: through the
     generated dispatch table (serial_only: refused over WiFi), into the

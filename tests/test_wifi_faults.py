@@ -62,6 +62,7 @@ class Owner:
         self.sock.close()
 
 
+@pytest.mark.slow
 def test_wifi_drop_while_rolling_stops_the_robot_within_the_link_timeout(watchdog_spec):
     model, path = load_model(watchdog_spec)
     layout = layout_dict(model)
