@@ -20,7 +20,10 @@ AT = 20_000            # a row in a block the fast path takes
 
 @pytest.fixture(scope="module")
 def long_rows(tmp_path_factory):
-    """(header, rows) of a replay's log repeated to ROWS rows, t_s and seq going on."""
+    """(header, rows, lines) of a replay's log repeated to ROWS rows, t_s and
+    seq going on: rows as lists of cells, lines the same rows as text. Made
+    once for the module and shared: the tests read them, never change them
+    (a test that needs other rows copies the ones it changes)."""
     path = tmp_path_factory.mktemp("log") / "run.csv"
     assert hil_run("--imu", REC, "--csv", path, "--quiet").returncode == 0
     header, *rows = [x for x in path.read_text().splitlines() if not x.startswith("#")]
@@ -28,13 +31,32 @@ def long_rows(tmp_path_factory):
     for k in range(ROWS):
         c = rows[k % len(rows)].split(",")
         c[0], c[1] = "%.3f" % (0.01 * k), str(k % 65536)
-        out.append(c)
-    return header, out
+        out.append(tuple(c))
+    return header, tuple(out), tuple(",".join(c) for c in out)
+
+
+@pytest.fixture(scope="module")
+def plain_log(tmp_path_factory, long_rows):
+    """The long log as a file and as the loader reads it (logfile.load),
+    read once for the module's tests to compare with (read-only)."""
+    from w2r.host import logfile
+    header, _, lines = long_rows
+    path = _write_lines(tmp_path_factory.mktemp("plain") / "plain.csv", header, lines)
+    return path, logfile.load(str(path))
 
 
 def _write(path, header, rows, eol="\n"):
-    path.write_text(eol.join([header] + [",".join(c) for c in rows]) + eol, newline="")
+    return _write_lines(path, header, [",".join(c) for c in rows], eol)
+
+
+def _write_lines(path, header, lines, eol="\n"):
+    path.write_text(eol.join([header, *lines]) + eol, newline="")
     return path
+
+
+def _changed(lines, at, row):
+    """lines with the one at index at replaced by the cells of row."""
+    return [*lines[:at], ",".join(row), *lines[at + 1:]]
 
 
 def _col(header, name):
@@ -51,7 +73,7 @@ def _same(a, b):
 @pytest.mark.slow
 def test_the_fast_path_reads_the_log_csv_reader_reads(tmp_path, long_rows):
     from w2r.host import logfile
-    header, rows = long_rows
+    header, rows, _ = long_rows
     plain = _write(tmp_path / "plain.csv", header, rows)
     # one quoted cell (the same value) sends every block through csv.reader
     quoted = [list(c) for c in rows]
@@ -64,14 +86,14 @@ def test_the_fast_path_reads_the_log_csv_reader_reads(tmp_path, long_rows):
 
 
 @pytest.mark.parametrize("eol", ["\r\n", "\n"])
-def test_comments_blank_lines_and_line_ends_deep_in_a_log(tmp_path, long_rows, eol):
+def test_comments_blank_lines_and_line_ends_deep_in_a_log(tmp_path, long_rows, plain_log, eol):
     from w2r.host import logfile
-    header, rows = long_rows
-    want = logfile.load(str(_write(tmp_path / "plain.csv", header, rows)))
-    odd = _write(tmp_path / "odd.csv", header, rows[:AT] + [["# a comment, with commas"], [""]] + rows[AT:], eol)
+    header, _, lines = long_rows
+    _, want = plain_log
+    odd = _write_lines(tmp_path / "odd.csv", header, [*lines[:AT], "# a comment, with commas", "", *lines[AT:]], eol)
     got = logfile.load(str(odd))
     assert [ln for ln in got.lines] == [ln if ln <= AT + 1 else ln + 2 for ln in want.lines]
-    got.lines = want.lines
+    got.lines = want.lines     # got is this test's own; want is only read
     _same(got, want)
 
 
@@ -86,15 +108,15 @@ def test_comments_blank_lines_and_line_ends_deep_in_a_log(tmp_path, long_rows, e
 ])
 @pytest.mark.parametrize("verb", ["analyze", "plot"])
 def test_a_defect_deep_in_a_long_log_is_named_by_its_line(tmp_path, long_rows, column, cell, said, verb):
-    header, rows = long_rows
+    header, rows, lines = long_rows
     n = len(header.split(","))
     said = said.format(n=n, more=n + 1, fewer=n - 1)
-    bad = [list(c) for c in rows]
+    row = list(rows[AT])
     if cell is None:
-        del bad[AT][_col(header, column)]
+        del row[_col(header, column)]
     else:
-        bad[AT][_col(header, column)] = cell
-    log = _write(tmp_path / "bad.csv", header, bad)
+        row[_col(header, column)] = cell
+    log = _write_lines(tmp_path / "bad.csv", header, _changed(lines, AT, row))
     extra = ["-o", tmp_path / "p.png"] if verb == "plot" else []
     r = host(verb, log, "--spec", SPEC, *extra)
     assert r.returncode == 2 and r.stderr == f"w2r-host {verb}: {log}:{AT + 2}: {said}\n", r.stderr
@@ -102,9 +124,9 @@ def test_a_defect_deep_in_a_long_log_is_named_by_its_line(tmp_path, long_rows, c
 
 
 def test_a_cut_last_line_of_a_long_log_is_left_out(tmp_path, long_rows):
-    header, rows = long_rows
+    header, _, lines = long_rows
     log = tmp_path / "cut.csv"
-    log.write_text("\n".join([header] + [",".join(c) for c in rows])[:-7])
+    log.write_text("\n".join([header, *lines])[:-7])
     r = host("plot", log, "-o", tmp_path / "p.png", "--spec", SPEC)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith(f"plot: {ROWS - 1} rows to {tmp_path / 'p.png'}; its last line (line {ROWS + 1}) "
@@ -116,7 +138,7 @@ def test_a_plot_cut_down_as_the_log_streams_draws_what_the_whole_log_draws(tmp_p
     # 1 M-row plot held every row: 164 MiB): cut down every 4,096 rows or
     # once at the end, the rows it draws are the same
     from w2r.host import logfile, plot
-    header, rows = long_rows
+    header, rows, _ = long_rows
     rows = [list(c) for c in rows]
     fault = _col(header, "fault")
     for k in range(len(rows)):
