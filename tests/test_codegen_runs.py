@@ -164,7 +164,10 @@ def _hil_case(name, tmp_path, spec_text):
     cwd, env = None, None
     argv = ["--imu", REC, "--csv", out]
     if name == "physics":
-        argv = ["--physics", "--mode", "roll", "--duration", "1", "--csv", out, "--film", tmp_path / "film.png"]
+        # a strip of two frames: the default eight cost each run 0.7 s of
+        # CPU in drawing for nothing a second frame does not show
+        argv = ["--physics", "--mode", "roll", "--duration", "1", "--csv", out, "--film", tmp_path / "film.png",
+                "--film-every", "0.2"]
     elif name == "req-mode-log":
         # the bundled recording without its '# modes:' line, the requests in a column instead
         log = tmp_path / "log.csv"
