@@ -1,4 +1,10 @@
-"""w2r-codegen end to end through its command line."""
+"""w2r-codegen end to end through its command line: as a process where the
+process is the point (the summary of a run, --help, output byte for byte
+the same from two interpreters, a second interpreter's run over the first's
+files), the rest through the same entry point in this process
+(codegen_runs.codegen, the same status and output as the process:
+tests/test_codegen_runs.py), which spares each run a fresh interpreter's
+start-up and imports."""
 import os
 import subprocess
 import sys
@@ -6,6 +12,7 @@ import time
 
 import pytest
 
+from codegen_runs import codegen
 from w2r.codegen import load_spec
 from w2r.codegen.cli import main
 from w2r.codegen.render import OUTPUTS, render_all
@@ -16,6 +23,11 @@ SPEC = os.path.join(ROOT, "gait.yaml")
 
 def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "w2r.codegen.cli", *args], capture_output=True, text=True)
+
+
+def run_here(*args, cwd=None):
+    """`w2r-codegen ARGS` through its entry point in this process."""
+    return codegen(*args, cwd=cwd)
 
 
 def test_writes_files_and_summary(tmp_path):
@@ -34,7 +46,7 @@ def test_writes_files_and_summary(tmp_path):
 
 def test_second_run_changes_nothing(tmp_path):
     out = tmp_path / "gen"
-    assert run_cli(SPEC, "-o", str(out)).returncode == 0
+    assert run_here(SPEC, "-o", str(out)).returncode == 0
     before = {n: (out / n).stat().st_mtime_ns for n in OUTPUTS}
     time.sleep(0.01)
     r = run_cli(SPEC, "-o", str(out))
@@ -45,12 +57,12 @@ def test_second_run_changes_nothing(tmp_path):
 
 def test_check_detects_stale_and_missing(tmp_path):
     out = tmp_path / "gen"
-    assert run_cli(SPEC, "-o", str(out)).returncode == 0
-    assert run_cli(SPEC, "-o", str(out), "--check").returncode == 0
+    assert run_here(SPEC, "-o", str(out)).returncode == 0
+    assert run_here(SPEC, "-o", str(out), "--check").returncode == 0
     p = out / "w2r_gait.h"
     p.write_text(p.read_text() + "// edited\n")
     (out / "w2r_protocol.py").unlink()
-    r = run_cli(SPEC, "-o", str(out), "--check")
+    r = run_here(SPEC, "-o", str(out), "--check")
     assert r.returncode == 1
     assert "w2r_gait.h (stale)" in r.stderr and "w2r_protocol.py (missing)" in r.stderr
     assert not (out / "w2r_protocol.py").exists(), "--check must write nothing"
@@ -95,7 +107,7 @@ def test_hash_changes_with_behaviour(tmp_path, default_spec_text, old, new):
 
 def test_diagram(tmp_path):
     mmd = tmp_path / "gait.mmd"
-    r = run_cli(SPEC, "-o", str(tmp_path / "gen"), "--diagram", str(mmd))
+    r = run_here(SPEC, "-o", str(tmp_path / "gen"), "--diagram", str(mmd))
     assert r.returncode == 0, r.stderr
     text = mmd.read_text()
     assert text.splitlines()[2].startswith("%%") and "stateDiagram-v2" in text
@@ -114,7 +126,7 @@ def test_generated_python_layout_matches_model():
 
 
 def test_missing_spec_file(tmp_path):
-    r = run_cli(str(tmp_path / "nope.yaml"), "-o", str(tmp_path / "gen"))
+    r = run_here(str(tmp_path / "nope.yaml"), "-o", str(tmp_path / "gen"))
     assert r.returncode == 2 and "no such spec file" in r.stderr
     assert not (tmp_path / "gen").exists()
 
@@ -128,7 +140,7 @@ def test_committed_diagram_is_fresh():
 
 def test_diagram_into_a_missing_folder_writes_nothing(tmp_path):
     out = tmp_path / "gen"
-    r = run_cli(SPEC, "-o", str(out), "--diagram", str(tmp_path / "nope" / "g.mmd"))
+    r = run_here(SPEC, "-o", str(out), "--diagram", str(tmp_path / "nope" / "g.mmd"))
     assert r.returncode == 2
     assert r.stderr.strip() == (f"w2r-codegen: --diagram {tmp_path / 'nope' / 'g.mmd'}: the folder "
                                 f"{tmp_path / 'nope'} does not exist; nothing written")
@@ -139,7 +151,7 @@ def test_unwritable_output_writes_none_and_names_no_temp_file(tmp_path):
     out = tmp_path / "gen"
     out.mkdir()
     (out / "w2r_gait.h").mkdir()       # one target cannot be replaced
-    r = run_cli(SPEC, "-o", str(out), "--diagram", str(tmp_path / "g.mmd"))
+    r = run_here(SPEC, "-o", str(out), "--diagram", str(tmp_path / "g.mmd"))
     assert r.returncode == 2
     assert r.stderr.startswith(f"w2r-codegen: cannot write {out / 'w2r_gait.h'}: ")
     assert "w2r-part" not in r.stderr and ".tmp" not in r.stderr
@@ -158,7 +170,7 @@ def _project(tmp_path):
     shutil.copy(SPEC, proj)
     for name in ("untethered.yaml", "walking.yaml"):
         shutil.copy(os.path.join(ROOT, "examples", name), proj / "examples")
-    r = run_cli(str(proj / "gait.yaml"), "-o", str(proj / "firmware" / "src" / "generated"), "-q")
+    r = run_here(str(proj / "gait.yaml"), "-o", str(proj / "firmware" / "src" / "generated"), "-q")
     assert r.returncode == 0, r.stderr
     return proj
 
@@ -168,7 +180,7 @@ def _snapshot(folder):
 
 
 def _in(cwd, *args):
-    return subprocess.run([sys.executable, "-m", "w2r.codegen.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return run_here(*args, cwd=cwd)
 
 
 @pytest.mark.slow
