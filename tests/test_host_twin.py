@@ -6,6 +6,7 @@ The logs are synthetic, built here: a disc-like roll (x = -r theta, theta
 decreasing at a set period) and an inchworm walk at a set speed, with the leg
 tips placed by leg_points + body_to_world, so every expected number below
 follows by hand from the construction."""
+import functools
 import json
 import math
 import struct
@@ -47,6 +48,13 @@ def _tip(leg, opening, x, z, pitch):
 
 
 def roll_rows():
+    """The roll's rows, each a fresh dict the caller may change."""
+    return [dict(r) for r in _roll_rows()]
+
+
+@functools.cache
+def _roll_rows():
+    # placing the tips of 501 rows costs ~0.3 s: made once, handed out as copies
     rows = []
     for k in range(int(round(DURATION / DT)) + 1):
         t = k * DT
@@ -56,11 +64,17 @@ def roll_rows():
         front, rear = {"S1": (0, 0), "S2": (25, 0), "S3": (45, 45)}[state]
         x = -RADIUS * math.radians(theta)
         rows.append(_row(t, "roll", state, wrapped, theta, front, rear, x, Z_BODY))
-    return rows
+    return tuple(rows)
 
 
 def walk_rows(cycles=5, speed=0.038):
-    """A 0.3 s, B 0.3 s, C 0.4 s per 1 s cycle, ending back in A."""
+    """A 0.3 s, B 0.3 s, C 0.4 s per 1 s cycle, ending back in A; each row a
+    fresh dict the caller may change."""
+    return [dict(r) for r in _walk_rows(cycles, speed)]
+
+
+@functools.cache
+def _walk_rows(cycles, speed):
     rows = []
     for k in range(int(round(cycles / DT)) + 1):
         t = k * DT
@@ -68,7 +82,7 @@ def walk_rows(cycles=5, speed=0.038):
         state = "A" if phase < 0.3 - 1e-9 else ("B" if phase < 0.6 - 1e-9 else "C")
         front, rear = {"A": (45, 45), "B": (45, 22), "C": (15, 22)}[state]
         rows.append(_row(t, "walk", state, 0.0, 0.0, front, rear, speed * t, 0.055))
-    return rows
+    return tuple(rows)
 
 
 def _row(t, mode, state, wrapped, theta, front, rear, x, z):
@@ -319,12 +333,16 @@ def test_leg_points_and_body_to_world_agree_with_the_design_analysis_r_gp():
     grid = Grid.make(45, (-10, 45), (-10, 45), 15)
     R = r_gp(Robot.single(GEOM), grid)[0]
     checked = 0
+    # each leg's outline at each opening, in the body frame, drawn once for every theta_G
+    fronts = [leg_points(GEOM, "front", fa, 1441) for fa in np.degrees(grid.front)]
+    rears = [leg_points(GEOM, "rear", ra, 1441) for ra in np.degrees(grid.rear)]
+    corners = body_corners(GEOM)
     for i, th in enumerate(np.degrees(grid.theta)):
-        for a, fa in enumerate(np.degrees(grid.front)):
-            for b, ra in enumerate(np.degrees(grid.rear)):
-                parts = [body_to_world(leg_points(GEOM, "front", fa, 1441), 0, 0, th),
-                         body_to_world(leg_points(GEOM, "rear", ra, 1441), 0, 0, th),
-                         body_to_world(body_corners(GEOM), 0, 0, th)]
+        for a, front in enumerate(fronts):
+            for b, rear in enumerate(rears):
+                parts = [body_to_world(front, 0, 0, th),
+                         body_to_world(rear, 0, 0, th),
+                         body_to_world(corners, 0, 0, th)]
                 lows = sorted(p[:, 1].min() for p in parts)
                 if lows[1] - lows[0] < 1e-4:
                     continue      # two parts on the ground: r_gp resolves the tie by the CoM side
