@@ -1,5 +1,6 @@
 """What a person sees first: --version, help texts, `w2r-host ports`, shell
-completion. Through the real command lines."""
+completion. Through the real command lines (as processes, but for the one
+test of what a run says of its fault, in this process)."""
 import os
 import subprocess
 import sys
@@ -104,9 +105,15 @@ def _is_open(fd):
 
 
 def test_hil_run_names_the_fault_and_its_time(tmp_path):
+    # the run's and analyze's outcome, through their entry points in this
+    # process (cli_runs.hil_run, test_host_helpers.run: the process's status
+    # and output, tests/test_codegen_runs.py and tests/test_inproc.py); the
+    # next test runs `w2r-hil run` as the process
+    from cli_runs import hil_run
+    from test_host_helpers import run as host
     log = tmp_path / "f.csv"
-    r = tool("w2r-hil", "run", "--imu", os.path.join(ROOT, "hil", "recordings", "roll.csv"), "--fault", "imu-freeze@2",
-             "--csv", log)
+    r = hil_run("--imu", os.path.join(ROOT, "hil", "recordings", "roll.csv"), "--fault", "imu-freeze@2",
+                "--csv", log)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     summary = lines[-1]
@@ -126,7 +133,7 @@ def test_hil_run_names_the_fault_and_its_time(tmp_path):
     assert times == sorted(times)
     assert f"faults: injected imu-freeze at 2.000 s; reported {name} at {t:.3f} s (in {state});" in summary
     # analyze says the same of the log
-    a = tool("w2r-host", "analyze", log)
+    a = host("analyze", log)
     assert f"faults        {name} at {t:.3f} s (in {state})" in a.stdout.splitlines()
 
 
