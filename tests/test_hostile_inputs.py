@@ -88,7 +88,15 @@ NOT_ASCII = ["\u0661", "\uff11", "1_0", "\u0661.5"]
 
 @pytest.mark.parametrize("value", NOT_ASCII + ["-inf", "nan"])
 def test_set_takes_ascii_finite_numbers_only(value):
-    r = host("set", "/nonexistent-port", "pid.front.kp", value)
+    # the value is refused before any port is opened: through w2r-host's
+    # entry point in this process (inproc.run_main, the process's status
+    # and output), one case as the process `set` is everywhere else
+    if value == "nan":
+        r = host("set", "/nonexistent-port", "pid.front.kp", value)
+    else:
+        from inproc import run_main
+        from w2r.host.cli import main
+        r = run_main(main, ["set", "/nonexistent-port", "pid.front.kp", value], cwd=ROOT, prog="w2r-host")
     assert r.returncode == 2
     said = "is not a finite number" if value in ("-inf", "nan") else "is not a number"
     assert r.stderr == f"w2r-host set: value {value!r} for pid.front.kp {said}\n"
