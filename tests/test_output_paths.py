@@ -53,11 +53,26 @@ KINDS = {"fifo": (_fifo, "a FIFO"), "socket": (_socket, "a socket"), "folder": (
          "device": (_device, "a character device")}
 
 
-def _writers(tmp_path, target):
+@pytest.fixture(scope="module")
+def replay_log(tmp_path_factory):
+    """A real telemetry log, the plot's input (read-only)."""
+    log = tmp_path_factory.mktemp("replay") / "in.csv"
+    assert hil_run("--imu", REC, "--gait", SPEC, "--csv", log, "--quiet").returncode == 0
+    return log
+
+
+def _host_here(*args):
+    # w2r-host's entry point in this process (inproc.run_main: the process's
+    # status and output) for a verb test_host_helpers.run starts as a
+    # process: monitor refuses its output before it opens any port
+    from inproc import run_main
+    from w2r.host.cli import main
+    return run_main(main, args, cwd=ROOT, prog="w2r-host")
+
+
+def _writers(tmp_path, target, log):
     """(tool, CompletedProcess) of every command that writes a file, each
     with ``target`` as its output; the inputs are real ones."""
-    log = tmp_path / "in.csv"
-    assert hil_run("--imu", REC, "--gait", SPEC, "--csv", log, "--quiet").returncode == 0
     raw = tmp_path / "in.raw"
     raw.write_bytes(b"any bytes: the output is checked first")
     yield "w2r-hil run --csv", hil_run("--imu", REC, "--gait", SPEC, "--csv", target, "--quiet")
@@ -65,18 +80,18 @@ def _writers(tmp_path, target):
                                         "--film", target, "--duration", "0.5", "--quiet")
     yield "w2r-host decode --csv", host("decode", raw, "--csv", target)
     yield "w2r-host plot -o", host("plot", log, "-o", target)
-    yield "w2r-host monitor --csv", host("monitor", tmp_path / "no-port", "--csv", target)
+    yield "w2r-host monitor --csv", _host_here("monitor", tmp_path / "no-port", "--csv", target)
     yield "w2r-codegen --diagram", codegen(SPEC, "-o", tmp_path / "gen", "--diagram", target, "-q")
     yield "w2r-design contour -o", design_run("contour", SPEC, "-o", target)
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
-def test_an_output_that_is_not_a_regular_file_is_refused_and_left_alone(tmp_path, kind):
+def test_an_output_that_is_not_a_regular_file_is_refused_and_left_alone(tmp_path, replay_log, kind):
     make, said = KINDS[kind]
     node = tmp_path / "out.png"
     make(node)
     before = os.lstat(node)
-    for tool, r in _writers(tmp_path, node):
+    for tool, r in _writers(tmp_path, node, replay_log):
         assert r.returncode == 2, (tool, r.returncode, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and str(node) in lines[0] and f"it is {said}" in lines[0], (tool, r.stderr)
