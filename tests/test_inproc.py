@@ -36,10 +36,10 @@ def files(tmp_path_factory):
     from test_host_rawlog import write_capture
     from test_host_twin import roll_rows, write_csv
 
+    from cli_runs import hil_run      # w2r-hil's entry point here: the log is an input, not the point
     d = tmp_path_factory.mktemp("faithful")
     log = d / "roll.csv"
-    r = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--imu", REC, "--csv", str(log), "--quiet"],
-                       capture_output=True, text=True, timeout=600)
+    r = hil_run("--imu", REC, "--csv", log, "--quiet")
     assert r.returncode == 0, r.stderr
     text = log.read_text()
     (d / "cut.csv").write_text(text[:-7])
