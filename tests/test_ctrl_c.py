@@ -182,11 +182,11 @@ def test_host_port_verbs_on_a_silent_port(tmp_path, verb):
 # ------------------------------------------------------------ w2r-hil
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    # The first native build must not be what Ctrl-C interrupts here.
+    # The first native build must not be what Ctrl-C interrupts here (the
+    # build cache is shared, so a run in this process builds it as well).
+    from cli_runs import hil_run
     out = tmp_path_factory.mktemp("hilbuild") / "o.csv"
-    r = subprocess.run([sys.executable, "-m", "w2r.hil.cli", "run", "--imu", os.path.join(REC, "upright.csv"),
-                        "--csv", str(out), "--duration", "0.2", "--quiet"], cwd=ROOT, capture_output=True,
-                       text=True, timeout=600)
+    r = hil_run("--imu", os.path.join(REC, "upright.csv"), "--csv", out, "--duration", "0.2", "--quiet", cwd=ROOT)
     assert r.returncode == 0, r.stderr
 
 
