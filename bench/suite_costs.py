@@ -20,9 +20,10 @@ def _cpu():
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    wall0, cpu0 = time.perf_counter(), _cpu()
+    start, wall0, cpu0 = time.time(), time.perf_counter(), _cpu()
     yield
     _rows.append({"test": item.nodeid, "cpu": _cpu() - cpu0, "wall": time.perf_counter() - wall0,
+                  "start": start, "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
                   "slow": item.get_closest_marker("slow") is not None})
 
 

@@ -69,25 +69,33 @@ def default_spec_text():
         return fh.read()
 
 
-# The longest tests (by `pytest --durations`), run first: with xdist the
-# suite ends when its last worker does, so a long test started late leaves
-# the other cores idle behind it. Longest first, the last tests a worker
-# takes are short ones (`make test` uses --dist worksteal: an idle worker
-# takes the tail of a busy one's queue). A test not named here runs in its
-# usual place; the order is otherwise pytest's.
+# The longest tests of each tier (bench/bench_suite.py --audit), run first:
+# with xdist a run ends when its last worker does, so a long test started
+# late leaves the other cores idle behind it. Longest first, the last tests
+# a worker takes are short ones (`make test` uses --dist worksteal: an idle
+# worker takes the tail of a busy one's queue). A test not named here runs
+# in its usual place; the order is otherwise pytest's. A tier's run skips
+# the other tier's names.
 LONGEST_FIRST = (
+    # make test
+    "tests/test_demo.py::test_demo_leaves_csv_and_plot",
+    "tests/test_firmware_4809.py::test_the_build_prints_its_size_line_and_fits",
+    "tests/test_codegen_runs.py::test_in_process_hil_run_is_the_process",
+    "tests/test_field.py::test_a_power_cut_at_any_byte_of_a_save_leaves_the_old_set_or_the_new_one",
+    "tests/test_firmware_avr.py::test_avr_proxy_build_fits",
+    # make test-slow
     "tests/test_codegen_corpus.py::test_corpus",
+    "tests/test_hil_firmware.py::test_sanitizer_build_does_report_a_bug",
+    "tests/test_examples.py::test_the_state_over_the_back_rolls_on_a_member_robust_roll_loses",
+    "tests/test_host_layouts.py::test_host_decodes_from_another_folder_by_the_device_hash",
+    "tests/test_field.py::test_bringup_names_swapped_legs_a_dead_encoder_a_fighting_pair_and_an_upside_down_board",
+    "tests/test_examples.py::test_walking_robot_walks_and_holds_on_a_roll_request",
+    "tests/test_simulate_top.py::test_the_best_design_and_the_references_are_simulated",
+    "tests/test_twin_fit.py::test_fit_reads_a_monitor_log_with_a_restart_gaps_and_noise",
     "tests/test_link_timeout.py::test_monitor_heartbeats_then_lost_link_on_the_emulated_device",
     "tests/test_tune.py::test_dask_cluster_via_scheduler_survives_a_killed_worker",
     "tests/test_tune.py::test_ctrl_c_with_a_local_cluster_is_one_line_and_nothing_written",
-    "tests/test_host_view.py::test_link_lost_shows_in_the_view_and_the_dump_goes_to_stderr",
-    "tests/test_demo.py::test_demo_leaves_csv_and_plot",
-    "tests/test_tunables.py::test_w2r_host_set_of_a_guard_constant_changes_the_threshold",
     "tests/test_progress.py::test_first_build_and_a_long_hil_run_show_progress_on_a_terminal_only",
-    "tests/test_codegen_corpus.py::test_libyaml_path_builds_what_pyyaml_builds",
-    "tests/test_packaging.py::test_wheel_builds_without_warnings_and_ships_the_data",
-    "tests/test_tune.py::test_same_seed_one_worker_same_trials_and_same_tuned_spec",
-    "tests/test_ctrl_c.py::test_ctrl_c_in_the_teardown_after_the_outcome_changes_nothing",
 )
 
 

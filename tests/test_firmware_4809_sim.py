@@ -24,6 +24,9 @@ from toolchains import require_tool, skip_unless, vendor_dir
 ROOT = Path(__file__).resolve().parents[1]
 F_CPU = 16_000_000
 
+# One simulated run (~7 s of CPU) that every test here reads: the slow tier.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def run():
@@ -41,7 +44,6 @@ def config(name: str) -> int:
     return int(re.search(rf"\b{name} = (\w+?)U?L?;", text).group(1), 0)
 
 
-@pytest.mark.slow
 def test_it_boots_and_identifies_itself_over_usart3(run):
     from w2r.codegen import load_spec
     ident = [run["dec"].values(f) for f in run["identify"]]
