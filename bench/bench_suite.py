@@ -62,6 +62,12 @@ def one_run(workdir, cold, target="test"):
     return wall, counted[-1] if counted else "?"
 
 
+def _python_pass():
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "pass"], check=True)
+    return time.perf_counter() - t0
+
+
 def audit(cold):
     import glob
     import json
@@ -123,10 +129,13 @@ def main(argv=None):
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
+    floor = Summary([_python_pass() for _ in range(9)])
+    note("floor: `python -c pass` %s, in the same run" % floor.fmt())
     w, c = Summary(walls), Summary(cpus)
     cache = "empty build cache (new machine)" if args.cold else "the machine's build cache"
     row("`make %s`" % args.target, "whole process on a fresh clone of %s: venv + uv install + pytest-xdist, %s; %s"
-        % (head, cache, counts[-1]), "%s wall, CPU %s" % (w.fmt(digits=1), c.fmt(digits=1)),
+        % (head, cache, counts[-1]), "%s wall (%.0fx `python -c pass`, %s), CPU %s"
+        % (w.fmt(digits=1), w.median / floor.median, floor.fmt(), c.fmt(digits=1)),
         "<= 90 s" if args.target == "test" else "")
 
 
