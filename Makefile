@@ -46,7 +46,9 @@ demo: $(STAMP)
 # rebuilds nothing. worksteal: a worker that runs out takes the tail of
 # another's queue (tests/conftest.py puts the longest tests first, so that
 # tail is short ones).
-PYTEST = $(BIN)/python -m pytest -q -n $$(( $$(nproc) + 1 )) --dist worksteal
+# env -u: a shell that sets PYTHONDONTWRITEBYTECODE would have every run
+# compile pytest and its plugins from source again (~2 s of CPU a worker).
+PYTEST = env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest -q -n $$(( $$(nproc) + 1 )) --dist worksteal
 
 # `make test` is the developer's loop: every test but those marked slow
 # (pyproject.toml: over 1 s of CPU or 3 s of wall each; bench/bench_suite.py

@@ -43,6 +43,10 @@ sys.dont_write_bytecode = False
 if not os.environ.get("W2R_CACHE"):
     os.environ["W2R_CACHE"] = os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "w2r")
+# matplotlib's font list would otherwise follow $XDG_CACHE_HOME into each
+# worker's fresh folder and be rebuilt there (~0.5 s of CPU a worker); it
+# depends only on the fonts installed, so the suite keeps one beside its builds.
+os.environ.setdefault("MPLCONFIGDIR", os.path.join(os.environ["W2R_CACHE"], "matplotlib"))
 
 
 @pytest.fixture(scope="session", autouse=True)
