@@ -12,6 +12,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import pytest
 
 from toolchains import avr_proxy_make, skip_unless
 
@@ -25,6 +26,9 @@ def _need(ok: bool, what: str):
     skip_unless(ok, f"{what} missing (apt-get install gcc-avr avr-libc arduino-core-avr)")
 
 
+# The proxy build and its cycle-counted run (2-4 s of CPU each): the slow
+# tier's; the ATmega4809 build (test_firmware_4809.py) is avr-gcc's in make test.
+@pytest.mark.slow
 def test_avr_proxy_build_fits(tmp_path_factory):
     _need(shutil.which("avr-g++") is not None, "avr-g++")
     _need(CORE.is_dir(), f"Arduino AVR core ({CORE})")
@@ -48,6 +52,7 @@ def test_avr_proxy_build_fits(tmp_path_factory):
     assert ram == sec.get(".data", 0) + sec.get(".bss", 0) + sec.get(".noinit", 0)
 
 
+@pytest.mark.slow
 def test_avr_multiplies_match_the_compilers_on_the_chip(tmp_path_factory):
     """The 16x16->32 products the PID, estimator and unit conversions use
     are inline AVR assembly on the chip (w2r_units.h), C natively: the WiFi

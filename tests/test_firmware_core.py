@@ -107,9 +107,10 @@ def build(module: str, variant: str) -> Path:
     return out
 
 
-# The sanitizer variant compiles the core a second time: the slow tier's.
-@pytest.mark.parametrize("variant", [pytest.param(v, marks=pytest.mark.slow) if v == "asan" else v
-                                     for v in sorted(VARIANTS)])
+# Each module's unit program is a compile and a link of its own (the core's
+# objects once per variant): 1-4 s of CPU each, the slow tier's.
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
 @pytest.mark.parametrize("module", MODULES)
 def test_core_module(module, variant):
     exe = build(module, variant)

@@ -399,6 +399,7 @@ rnd_vector = st.tuples(*[st.integers(-40000, 40000) for _ in SLOTS])
 
 # No shrinking: each shrink step is a compile, and the failure message
 # already names the guard, its C++ and the input.
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate],
           suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                  HealthCheck.too_slow, HealthCheck.data_too_large])

@@ -18,6 +18,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 RECORDINGS = os.path.join(ROOT, "hil", "recordings")
 
+# One sketch build (~3 s of CPU) that every test here drives: the slow tier.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def model():
