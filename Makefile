@@ -12,15 +12,17 @@ STAMP   := $(VENV)/.installed
 # unpacking and writing the same 350 MB one file at a time. The venv starts
 # without pip (ensurepip's own install took 3 s): the interpreter's pip puts
 # uv in it, or, where that interpreter has none, the venv's ensurepip does.
-# uv does not byte-compile (Python compiles the few hundred modules a run
-# imports on first use and keeps them in __pycache__). pip is installed
-# last, for `pip wheel` and for users who prefer it.
+# --compile-bytecode (~12 s once, on 2 cores): without it the first tools
+# a run starts all compile the same modules from source at once (the test
+# suite's first run: ~30 s of CPU more), and a shell that sets
+# PYTHONDONTWRITEBYTECODE would compile them in every process. pip is
+# installed last, for `pip wheel` and for users who prefer it.
 UV_REQ := 'uv>=0.4,<1'
 $(STAMP): pyproject.toml
 	$(PY) -m venv --without-pip $(VENV)
 	$(PY) -m pip --python $(BIN)/python install -q --no-compile $(UV_REQ) 2>/dev/null \
 	  || { $(BIN)/python -m ensurepip -q && $(BIN)/python -m pip install -q --no-compile $(UV_REQ); }
-	$(BIN)/uv pip install -q --python $(BIN)/python -e '.[test]' pip
+	$(BIN)/uv pip install -q --compile-bytecode --python $(BIN)/python -e '.[test]' pip
 	touch $(STAMP)
 
 codegen: $(STAMP)
