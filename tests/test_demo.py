@@ -9,6 +9,10 @@ import time
 
 import pytest
 
+
+# The Quick start's main job, whole (~9 s of CPU beyond the native build):
+# the slow tier's, like the other two demo runs here.
+@pytest.mark.slow
 def test_demo_leaves_csv_and_plot(tmp_path):
     out = tmp_path / "demo"
     r = subprocess.run([sys.executable, "-m", "w2r.hil.demo", "--speed", "8", "--plain", "--out", str(out)],

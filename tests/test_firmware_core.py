@@ -137,6 +137,7 @@ def _crc16(data: bytes) -> int:
     return crc
 
 
+@pytest.mark.slow
 def test_cpp_frames_decode_with_python_layout():
     """The C++ framer's bytes are what the Python side expects: every message
     type, its id, its payload size, the CRC and its byte order."""

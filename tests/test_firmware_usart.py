@@ -63,6 +63,7 @@ def test_firmware_drives_usart3_at_the_rate_its_baud_register_gives(spec):
     assert emu.layout["modes"][tel[-1]["req_mode"]] == "walk"
 
 
+@pytest.mark.slow
 def test_avr_build_links_the_drivers_not_the_cores_serial_or_analogwrite(tmp_path_factory):
     require_tool("avr-g++")
     require_tool("avr-nm")
