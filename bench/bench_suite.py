@@ -4,9 +4,9 @@ waits for it, and which tests belong in the slow tier.
     python bench/bench_suite.py [--repeat 3] [--cold] [--keep DIR] [--target test|test-slow|test-all]
     python bench/bench_suite.py --audit [--cold]
 
-Each measurement clones this checkout's HEAD into a new folder and runs
-`make test` there, start to exit: the venv's creation and the package's
-install (uv, from its cache), pytest-xdist's start, every test. The shared
+Each measurement clones this checkout's HEAD into a new folder, makes its
+venv (timed apart: .ci/run makes it before its test command) and runs
+`make test` there, start to exit: pytest-xdist's start, every test. The shared
 build cache (~/.cache/w2r: native builds, the codegen corpus's compiles,
 keyed by content) is the machine's, as it is for any clone on it; --cold
 gives each run an empty one instead (W2R_CACHE), as on a new machine, so
@@ -50,16 +50,22 @@ def one_run(workdir, cold, target="test"):
         shutil.rmtree(cache, ignore_errors=True)
         os.makedirs(cache)
         env["W2R_CACHE"] = cache
+    # The venv first, timed apart: .ci/run makes it before its test command,
+    # and a developer's clone makes it once.
     t0 = time.perf_counter()
+    subprocess.run(["make", ".venv/.installed"], cwd=clone, env=env, check=True, stdout=subprocess.DEVNULL)
+    venv = time.perf_counter() - t0
+    t0, before = time.perf_counter(), os.times()
     proc = subprocess.Popen(["make", target], cwd=clone, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
     out, _ = proc.communicate()
-    wall = time.perf_counter() - t0
+    wall, after = time.perf_counter() - t0, os.times()
+    cpu = (after.children_user - before.children_user) + (after.children_system - before.children_system)
     text = out.decode(errors="replace")
     if proc.returncode != 0:
         raise RuntimeError("make " + target + " failed (%d):\n%s" % (proc.returncode, text[-3000:]))
     counted = re.findall(r"^=*\s*(\d+ passed.*?) in [0-9.]+s", text, re.M)
-    return wall, counted[-1] if counted else "?"
+    return venv, wall, cpu, counted[-1] if counted else "?"
 
 
 def _python_pass():
@@ -115,17 +121,16 @@ def main(argv=None):
     os.makedirs(work, exist_ok=True)
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                           text=True).stdout.strip()
-    walls, cpus, counts = [], [], []
+    walls, cpus, counts, venvs = [], [], [], []
     try:
         for i in range(args.repeat):
-            before = os.times()
-            wall, counted = one_run(work, args.cold, args.target)
-            after = os.times()
-            cpu = (after.children_user - before.children_user) + (after.children_system - before.children_system)
+            venv, wall, cpu, counted = one_run(work, args.cold, args.target)
+            venvs.append(venv)
             walls.append(wall)
             cpus.append(cpu)
             counts.append(counted)
-            note("run %d: %.1f s wall, %.1f s CPU, %s; %s" % (i + 1, wall, cpu, counted, load_note()))
+            note("run %d: %.1f s wall (the venv before it %.1f s), %.1f s CPU, %s; %s"
+                 % (i + 1, wall, venv, cpu, counted, load_note()))
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
@@ -133,8 +138,8 @@ def main(argv=None):
     note("floor: `python -c pass` %s, in the same run" % floor.fmt())
     w, c = Summary(walls), Summary(cpus)
     cache = "empty build cache (new machine)" if args.cold else "the machine's build cache"
-    row("`make %s`" % args.target, "whole process on a fresh clone of %s: venv + uv install + pytest-xdist, %s; %s"
-        % (head, cache, counts[-1]), "%s wall (%.0fx `python -c pass`, %s), CPU %s"
+    row("`make %s`" % args.target, "whole process on a fresh clone of %s (its venv made before, %s): pytest-xdist, "
+        "%s; %s" % (head, Summary(venvs).fmt(digits=1), cache, counts[-1]), "%s wall (%.0fx `python -c pass`, %s), CPU %s"
         % (w.fmt(digits=1), w.median / floor.median, floor.fmt(), c.fmt(digits=1)),
         "<= 90 s" if args.target == "test" else "")
 
