@@ -230,7 +230,9 @@ def _process_state():
     return state
 
 
-@pytest.mark.parametrize("name", list(HIL_CASES))
+# physics: the twin's run and its film, twice (over 1 s of CPU): the slow tier's.
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "physics" else n
+                                  for n in HIL_CASES])
 def test_in_process_hil_run_is_the_process(tmp_path, default_spec_text, name):
     from cli_runs import hil_run
     argv, cwd, env, prepare = _hil_case(name, tmp_path, default_spec_text)
@@ -273,7 +275,9 @@ def test_hil_run_refuses_sanitize():
 @pytest.mark.parametrize("argv", [
     ["tune", "gait.yaml", "--trials", "8", "--tune", "nosuch", "-o", "{tmp}/t.yaml"],
     ["search", "-n", "3", "--simulate-top", "5", "-o", "{tmp}/d.csv"],
-    ["tune", "gait.yaml", "--scheduler", "tcp://127.0.0.1:9", "-o", "{tmp}/t.yaml"],
+    # a refused connection after distributed's import (over 1 s): slow
+    pytest.param(["tune", "gait.yaml", "--scheduler", "tcp://127.0.0.1:9", "-o", "{tmp}/t.yaml"],
+                 marks=pytest.mark.slow),
     ["tune"],
 ], ids=["unknown-tunable", "simulate-more-than-searched", "unreachable-scheduler", "usage"])
 def test_in_process_design_run_is_the_process(tmp_path, argv):

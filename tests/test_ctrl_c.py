@@ -360,7 +360,8 @@ runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
 
 @pytest.mark.parametrize("tool, module, args", [
     ("w2r-codegen", "jinja2", ["gait.yaml", "-o", "{tmp}/gen"]),
-    ("w2r-design", "matplotlib.pyplot", ["contour", "gait.yaml", "-o", "{tmp}/c.png"]),
+    pytest.param("w2r-design", "matplotlib.pyplot", ["contour", "gait.yaml", "-o", "{tmp}/c.png"],
+                 marks=pytest.mark.slow),     # a contour plot first: over 1 s
 ])
 def test_ctrl_c_out_of_exec_code_exits_130_under_python_m(tmp_path_factory, tool, module, args):
     # Seen as test_design_contour ending killed by SIGINT (-2) after its one
@@ -389,7 +390,7 @@ runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
 
 @pytest.mark.parametrize("tool, args", [
     ("w2r-codegen", ["gait.yaml", "-o", "{tmp}/gen", "-q"]),
-    ("w2r-design", ["contour", "gait.yaml", "-o", "{tmp}/c.png"]),
+    pytest.param("w2r-design", ["contour", "gait.yaml", "-o", "{tmp}/c.png"], marks=pytest.mark.slow),
     ("w2r-hil", ["run", "--imu", "hil/recordings/upright.csv", "--duration", "1", "--csv", "{tmp}/o.csv"]),
     # after a LocalCluster: distributed's and multiprocessing's atexit hooks run before this one
     pytest.param("w2r-design", ["tune", "gait.yaml", "--trials", "2", "--scenario", "flat", "--duration", "5",

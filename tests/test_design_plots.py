@@ -101,6 +101,7 @@ def test_contour_state_labels_lie_whole_inside_their_panels(tmp_path):
         plt.close(fig)
 
 
+@pytest.mark.slow
 def test_pareto_marks_the_specs_own_design(tmp_path):
     from w2r.codegen.design.spec import load
     legs, table = search.run(300, 1)

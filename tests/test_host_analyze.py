@@ -195,6 +195,7 @@ def test_plot_places_segments_end_to_end_with_spec_colours(restarted_log, tmp_pa
     assert again["state_colors"]["A"] == drawn["state_colors"]["A"]
 
 
+@pytest.mark.slow
 def test_plot_and_analyze_cli_on_a_restarted_log(restarted_log, tmp_path):
     out = tmp_path / "p.png"
     r = run("plot", restarted_log, "-o", out, "--spec", SPEC)

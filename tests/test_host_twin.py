@@ -199,6 +199,7 @@ def test_robot_log_without_ground_truth_is_analysed_as_before(tmp_path):
 
 # ---------------------------------------------------------------- plot --trajectory
 
+@pytest.mark.slow
 def test_plot_trajectory_writes_a_png(roll_csv, tmp_path):
     out = tmp_path / "traj.png"
     r = run("plot", "--trajectory", roll_csv, "-o", out)

@@ -102,7 +102,10 @@ def _figures_open():
     return sys.modules["matplotlib.pyplot"].get_fignums()
 
 
-@pytest.mark.parametrize("case", list(CASES))
+# The plots, drawn twice each (in this process and as the process): over
+# 1 s of CPU, the slow tier's.
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in ("plot", "plot-trajectory") else c
+                                  for c in CASES])
 def test_same_outcome_as_the_process(files, case):
     from w2r.host.cli import main
     template, status, out = CASES[case]

@@ -133,6 +133,7 @@ def test_a_cut_last_line_of_a_long_log_is_left_out(tmp_path, long_rows):
                                f"is incomplete"), r.stdout
 
 
+@pytest.mark.slow
 def test_a_plot_cut_down_as_the_log_streams_draws_what_the_whole_log_draws(tmp_path, long_rows, monkeypatch):
     # a plot keeps only the rows drawing needs while the log is read (a
     # 1 M-row plot held every row: 164 MiB): cut down every 4,096 rows or

@@ -427,6 +427,7 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_nothing_written(tmp_path, v
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_ctrl_c_while_the_local_cluster_closes_waits_for_the_close_then_interrupts(monkeypatch):
     # The Ctrl-C lands at the start of the cluster's shutdown (raised from
     # inside it, so the moment is exact): the shutdown still finishes, the
