@@ -41,10 +41,9 @@ demo: $(STAMP)
 # pytest-xdist with one worker more than the machine has cores: a third of
 # the suite waits on emulated serial devices, Dask clusters and pseudo-
 # terminals that run in real time, and the extra worker fills those waits
-# (on 2 cores, one run each: 94 s against 114 s with 2 workers, 98 s with
-# 4). Native
-# builds and the codegen corpus's compiles come from the shared, content-
-# keyed cache (~/.cache/w2r), so a fresh clone of unchanged sources
+# (on 2 cores, one run each, the 950-test suite of then: 94 s against 114 s
+# with 2 workers, 98 s with 4). Native builds and the codegen corpus's
+# compiles come from the shared, content-keyed cache (~/.cache/w2r), so a fresh clone of unchanged sources
 # rebuilds nothing. worksteal: a worker that runs out takes the tail of
 # another's queue (tests/conftest.py puts the longest tests first, so that
 # tail is short ones).
