@@ -79,8 +79,12 @@ class Link:
     # second writer flooding the same port keeps it full while the device
     # reads at its baud rate (2 of 4 `get`s during a flood at 1x failed
     # with a write timeout). Past BUSY_S of such a queue it is said as that.
+    # The queue is looked at every POLL_S, not only at the window's ends: a
+    # flooder writing in blocking mode refills it the moment the device
+    # reads, so two looks a second apart could find it equally full.
     STALL_S = 1.0
     BUSY_S = 30.0
+    POLL_S = 0.02
 
     def write(self, data: bytes) -> None:
         import select
@@ -94,7 +98,7 @@ class Link:
             return
         view = memoryview(bytes(data))
         began = stalled = time.monotonic()
-        queued = self._queued()
+        queued = low = self._queued()
         while view:
             try:
                 n = os.write(fd, view)
@@ -108,17 +112,20 @@ class Link:
                 continue
             now = time.monotonic()
             if now - stalled >= self.STALL_S:
-                q = self._queued()
-                if q is None or queued is None or q >= queued:
+                if low is None or queued is None or low >= queued:
                     raise LinkLost(self._gone(self._serial_mod.SerialTimeoutException("Write timeout")))
                 if now - began >= self.BUSY_S:
                     raise LinkLost(f"{self.port} stayed full for {self.BUSY_S:g} s: another program is "
                                    f"writing to the device as fast as it reads")
-                stalled, queued = now, q      # the device drains it: someone else fills it
+                stalled = now                 # the device drains it: someone else fills it
+                queued = low = self._queued()
             try:
-                select.select([], [fd], [], max(0.0, stalled + self.STALL_S - time.monotonic()))
+                select.select([], [fd], [], min(self.POLL_S, max(0.0, stalled + self.STALL_S - time.monotonic())))
             except OSError as exc:
                 raise LinkLost(self._gone(exc)) from None
+            q = self._queued()
+            if q is not None and low is not None:
+                low = min(low, q)
 
     def _queued(self):
         """Bytes waiting in the port's output queue (TIOCOUTQ), or None."""
