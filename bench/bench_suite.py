@@ -14,8 +14,8 @@ every native build compiles. Reported: median and spread (min-max) of the
 wall time, the CPU time of the whole process tree, and pytest's own count.
 A busy machine stretches the wall time: the load average is printed.
 
---audit runs the whole suite once in this checkout (pytest-xdist as `make
-test-all` runs it, with the plugin bench/suite_costs.py) and prints each
+--audit runs `make test-all` once in this checkout, with the plugin
+bench/suite_costs.py, and prints each
 tier's CPU and summed wall time, then the tests on the wrong side of the
 slow line (pyproject.toml's marker: over 1 s of CPU, the test's own and
 its tools', or 3 s of wall): unmarked tests over it, marked tests under
@@ -78,14 +78,13 @@ def audit(cold):
     import glob
     import json
     with tempfile.TemporaryDirectory(prefix="w2r-bench-audit-") as tmp:
-        env = user_env({"W2R_SUITE_COSTS": tmp,
+        # `make test-all` itself (its workers, its order), the plugin added
+        env = user_env({"W2R_SUITE_COSTS": tmp, "PYTEST_ADDOPTS": "-p suite_costs",
                         "PYTHONPATH": os.path.join(ROOT, "bench") + os.pathsep + os.environ.get("PYTHONPATH", "")})
         if cold:
             env["W2R_CACHE"] = os.path.join(tmp, "cache")
-        workers = (os.cpu_count() or 1) + 1
         t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", str(workers), "--dist", "worksteal",
-                            "-p", "suite_costs"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+        r = subprocess.run(["make", "test-all"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
         wall = time.perf_counter() - t0
         rows = [x for f in glob.glob(os.path.join(tmp, "costs-*.json")) for x in json.load(open(f))]

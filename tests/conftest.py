@@ -82,12 +82,12 @@ def default_spec_text():
 # the other tier's names.
 LONGEST_FIRST = (
     # make test
-    "tests/test_demo.py::test_demo_leaves_csv_and_plot",
+    "tests/test_host_hil.py::test_live_view_against_the_hil_says_loop_time_is_not_measured",
     "tests/test_firmware_4809.py::test_the_build_prints_its_size_line_and_fits",
-    "tests/test_codegen_runs.py::test_in_process_hil_run_is_the_process",
     "tests/test_field.py::test_a_power_cut_at_any_byte_of_a_save_leaves_the_old_set_or_the_new_one",
-    "tests/test_firmware_avr.py::test_avr_proxy_build_fits",
+    "tests/test_twin_physics.py::test_resting_robot_reads_gravity_on_the_mounting_axes",
     # make test-slow
+    "tests/test_demo.py::test_demo_leaves_csv_and_plot",
     "tests/test_codegen_corpus.py::test_corpus",
     "tests/test_hil_firmware.py::test_sanitizer_build_does_report_a_bug",
     "tests/test_examples.py::test_the_state_over_the_back_rolls_on_a_member_robust_roll_loses",

@@ -25,11 +25,6 @@ def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "w2r.codegen.cli", *args], capture_output=True, text=True)
 
 
-def run_here(*args, cwd=None):
-    """`w2r-codegen ARGS` through its entry point in this process."""
-    return codegen(*args, cwd=cwd)
-
-
 def test_writes_files_and_summary(tmp_path):
     out = tmp_path / "gen"
     r = run_cli(SPEC, "-o", str(out))
@@ -46,7 +41,7 @@ def test_writes_files_and_summary(tmp_path):
 
 def test_second_run_changes_nothing(tmp_path):
     out = tmp_path / "gen"
-    assert run_here(SPEC, "-o", str(out)).returncode == 0
+    assert codegen(SPEC, "-o", str(out)).returncode == 0
     before = {n: (out / n).stat().st_mtime_ns for n in OUTPUTS}
     time.sleep(0.01)
     r = run_cli(SPEC, "-o", str(out))
@@ -57,12 +52,12 @@ def test_second_run_changes_nothing(tmp_path):
 
 def test_check_detects_stale_and_missing(tmp_path):
     out = tmp_path / "gen"
-    assert run_here(SPEC, "-o", str(out)).returncode == 0
-    assert run_here(SPEC, "-o", str(out), "--check").returncode == 0
+    assert codegen(SPEC, "-o", str(out)).returncode == 0
+    assert codegen(SPEC, "-o", str(out), "--check").returncode == 0
     p = out / "w2r_gait.h"
     p.write_text(p.read_text() + "// edited\n")
     (out / "w2r_protocol.py").unlink()
-    r = run_here(SPEC, "-o", str(out), "--check")
+    r = codegen(SPEC, "-o", str(out), "--check")
     assert r.returncode == 1
     assert "w2r_gait.h (stale)" in r.stderr and "w2r_protocol.py (missing)" in r.stderr
     assert not (out / "w2r_protocol.py").exists(), "--check must write nothing"
@@ -107,7 +102,7 @@ def test_hash_changes_with_behaviour(tmp_path, default_spec_text, old, new):
 
 def test_diagram(tmp_path):
     mmd = tmp_path / "gait.mmd"
-    r = run_here(SPEC, "-o", str(tmp_path / "gen"), "--diagram", str(mmd))
+    r = codegen(SPEC, "-o", str(tmp_path / "gen"), "--diagram", str(mmd))
     assert r.returncode == 0, r.stderr
     text = mmd.read_text()
     assert text.splitlines()[2].startswith("%%") and "stateDiagram-v2" in text
@@ -126,7 +121,7 @@ def test_generated_python_layout_matches_model():
 
 
 def test_missing_spec_file(tmp_path):
-    r = run_here(str(tmp_path / "nope.yaml"), "-o", str(tmp_path / "gen"))
+    r = codegen(str(tmp_path / "nope.yaml"), "-o", str(tmp_path / "gen"))
     assert r.returncode == 2 and "no such spec file" in r.stderr
     assert not (tmp_path / "gen").exists()
 
@@ -140,7 +135,7 @@ def test_committed_diagram_is_fresh():
 
 def test_diagram_into_a_missing_folder_writes_nothing(tmp_path):
     out = tmp_path / "gen"
-    r = run_here(SPEC, "-o", str(out), "--diagram", str(tmp_path / "nope" / "g.mmd"))
+    r = codegen(SPEC, "-o", str(out), "--diagram", str(tmp_path / "nope" / "g.mmd"))
     assert r.returncode == 2
     assert r.stderr.strip() == (f"w2r-codegen: --diagram {tmp_path / 'nope' / 'g.mmd'}: the folder "
                                 f"{tmp_path / 'nope'} does not exist; nothing written")
@@ -151,7 +146,7 @@ def test_unwritable_output_writes_none_and_names_no_temp_file(tmp_path):
     out = tmp_path / "gen"
     out.mkdir()
     (out / "w2r_gait.h").mkdir()       # one target cannot be replaced
-    r = run_here(SPEC, "-o", str(out), "--diagram", str(tmp_path / "g.mmd"))
+    r = codegen(SPEC, "-o", str(out), "--diagram", str(tmp_path / "g.mmd"))
     assert r.returncode == 2
     assert r.stderr.startswith(f"w2r-codegen: cannot write {out / 'w2r_gait.h'}: ")
     assert "w2r-part" not in r.stderr and ".tmp" not in r.stderr
@@ -170,7 +165,7 @@ def _project(tmp_path):
     shutil.copy(SPEC, proj)
     for name in ("untethered.yaml", "walking.yaml"):
         shutil.copy(os.path.join(ROOT, "examples", name), proj / "examples")
-    r = run_here(str(proj / "gait.yaml"), "-o", str(proj / "firmware" / "src" / "generated"), "-q")
+    r = codegen(str(proj / "gait.yaml"), "-o", str(proj / "firmware" / "src" / "generated"), "-q")
     assert r.returncode == 0, r.stderr
     return proj
 
@@ -180,7 +175,7 @@ def _snapshot(folder):
 
 
 def _in(cwd, *args):
-    return run_here(*args, cwd=cwd)
+    return codegen(*args, cwd=cwd)
 
 
 @pytest.mark.slow
